@@ -1,0 +1,2 @@
+//! The C ABI.
+pub mod version;

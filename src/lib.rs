@@ -1,0 +1,22 @@
+//! # morphface
+//!
+//! 3D morphable models of human faces with expressions, after Chu, Romdhani
+//! and Chen, "3D morphable model for human faces with expressions": dense
+//! registration of raw face scans onto a template, identity and expression
+//! PCA models, and the applications built on them, behind a stable C ABI.
+//!
+//! The modules mirror the pipeline:
+//! - [`mesh`]: the triangle mesh type, topology, geometry, Laplacians,
+//!   deformation gradients and repairs;
+//! - [`io`]: mesh and landmark file formats;
+//! - [`ffi`]: the `extern "C"` interface (header `include/morphface.h`).
+//!
+//! Units are those of the input data throughout; nothing is rescaled
+//! silently. Coordinates are right-handed; triangles are counter-clockwise
+//! seen from the side their normal points to.
+
+pub mod ffi;
+pub mod io;
+pub mod mesh;
+
+pub use mesh::{MeshError, TriMesh};

@@ -1,0 +1,511 @@
+//! Connectivity of a triangle mesh: edges, adjacency, boundary loops,
+//! connected components and non-manifold configurations.
+//!
+//! Everything here works on arbitrary (possibly non-manifold) triangle soups
+//! with valid indices; nothing assumes a half-edge structure can be built.
+
+use super::TriMesh;
+
+/// Compressed rows of `u32`s: row `r` is `items[offsets[r]..offsets[r + 1]]`.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Csr {
+    pub offsets: Vec<usize>,
+    pub items: Vec<u32>,
+}
+
+impl Csr {
+    pub fn row(&self, r: usize) -> &[u32] {
+        &self.items[self.offsets[r]..self.offsets[r + 1]]
+    }
+
+    pub fn rows(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
+    /// Builds rows from `(row, item)` pairs by a counting sort, keeping the
+    /// order in which the pairs of one row arrive.
+    pub fn from_pairs(rows: usize, pairs: impl Iterator<Item = (u32, u32)> + Clone) -> Csr {
+        let mut offsets = vec![0usize; rows + 1];
+        for (r, _) in pairs.clone() {
+            offsets[r as usize + 1] += 1;
+        }
+        for r in 0..rows {
+            offsets[r + 1] += offsets[r];
+        }
+        let mut fill = offsets.clone();
+        let mut items = vec![0u32; offsets[rows]];
+        for (r, item) in pairs {
+            items[fill[r as usize]] = item;
+            fill[r as usize] += 1;
+        }
+        Csr { offsets, items }
+    }
+}
+
+/// The undirected edges of a mesh, each with the triangles that use it.
+///
+/// Edge `e` joins `edges[e][0] < edges[e][1]`; edges are sorted. Triangle `t`
+/// uses edge `triangle_edges[t][k]` between its corners `k` and `k + 1 (mod 3)`.
+#[derive(Clone, Debug)]
+pub struct Edges {
+    pub edges: Vec<[u32; 2]>,
+    /// The triangles incident to each edge, in increasing triangle order.
+    pub edge_triangles: Csr,
+    pub triangle_edges: Vec<[u32; 3]>,
+}
+
+impl Edges {
+    pub fn new(mesh: &TriMesh) -> Edges {
+        let mut keyed: Vec<(u64, u32)> = Vec::with_capacity(mesh.triangles.len() * 3);
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
+                keyed.push((key, (t * 3 + k) as u32));
+            }
+        }
+        keyed.sort_unstable();
+        let mut edges = Vec::new();
+        let mut offsets = vec![0usize];
+        let mut items = Vec::with_capacity(keyed.len());
+        let mut triangle_edges = vec![[0u32; 3]; mesh.triangles.len()];
+        for (i, &(key, corner)) in keyed.iter().enumerate() {
+            if i == 0 || keyed[i - 1].0 != key {
+                if i != 0 {
+                    offsets.push(items.len());
+                }
+                edges.push([(key >> 32) as u32, key as u32]);
+            }
+            let e = (edges.len() - 1) as u32;
+            let (t, k) = (corner as usize / 3, corner as usize % 3);
+            triangle_edges[t][k] = e;
+            items.push(t as u32);
+        }
+        if !keyed.is_empty() {
+            offsets.push(items.len());
+        }
+        Edges {
+            edges,
+            edge_triangles: Csr { offsets, items },
+            triangle_edges,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.edges.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.edges.is_empty()
+    }
+
+    /// Number of triangles using edge `e` (1: boundary, 2: interior, more: non-manifold).
+    pub fn valence(&self, e: usize) -> usize {
+        self.edge_triangles.offsets[e + 1] - self.edge_triangles.offsets[e]
+    }
+
+    /// Edges used by exactly one triangle.
+    pub fn boundary_edges(&self) -> Vec<u32> {
+        (0..self.len())
+            .filter(|&e| self.valence(e) == 1)
+            .map(|e| e as u32)
+            .collect()
+    }
+
+    /// Edges used by three or more triangles.
+    pub fn non_manifold_edges(&self) -> Vec<u32> {
+        (0..self.len())
+            .filter(|&e| self.valence(e) > 2)
+            .map(|e| e as u32)
+            .collect()
+    }
+}
+
+/// Sorted neighbour lists of every vertex (vertices sharing an edge), without
+/// the vertex itself. Unreferenced vertices get an empty row.
+pub fn vertex_neighbors(mesh: &TriMesh) -> Csr {
+    let n = mesh.vertex_count();
+    let pairs = mesh.triangles.iter().flat_map(|t| {
+        [
+            (t[0], t[1]),
+            (t[1], t[0]),
+            (t[1], t[2]),
+            (t[2], t[1]),
+            (t[2], t[0]),
+            (t[0], t[2]),
+        ]
+    });
+    let raw = Csr::from_pairs(n, pairs);
+    let mut offsets = Vec::with_capacity(n + 1);
+    let mut items = Vec::with_capacity(raw.items.len() / 2);
+    offsets.push(0);
+    let mut scratch = Vec::new();
+    for v in 0..n {
+        scratch.clear();
+        scratch.extend(raw.row(v).iter().copied().filter(|&w| w as usize != v));
+        scratch.sort_unstable();
+        scratch.dedup();
+        items.extend_from_slice(&scratch);
+        offsets.push(items.len());
+    }
+    Csr { offsets, items }
+}
+
+/// The triangles incident to every vertex, in increasing triangle order.
+pub fn vertex_triangles(mesh: &TriMesh) -> Csr {
+    let pairs = mesh
+        .triangles
+        .iter()
+        .enumerate()
+        .flat_map(|(t, tri)| tri.iter().map(move |&v| (v, t as u32)));
+    Csr::from_pairs(mesh.vertex_count(), pairs)
+}
+
+/// For every triangle and each of its edges `k` (corners `k`, `k + 1`), the
+/// triangle across that edge, or `u32::MAX` where the edge is a boundary or
+/// non-manifold edge (no unique neighbour).
+pub fn triangle_neighbors(mesh: &TriMesh, edges: &Edges) -> Vec<[u32; 3]> {
+    (0..mesh.triangle_count())
+        .map(|t| {
+            edges.triangle_edges[t].map(|e| {
+                let faces = edges.edge_triangles.row(e as usize);
+                match faces {
+                    [f, g] if *f as usize == t => *g,
+                    [f, g] if *g as usize == t => *f,
+                    _ => u32::MAX,
+                }
+            })
+        })
+        .collect()
+}
+
+/// Ordered boundary loops. Each loop lists its vertices in the direction of
+/// the triangle edges that bound it (so the surface lies to the left when
+/// walking the loop with the normal pointing up); loops are sorted by their
+/// smallest vertex, and each starts at its smallest vertex.
+///
+/// On a manifold mesh every boundary vertex has one outgoing boundary edge and
+/// the loops are unique. Where several boundary loops touch at one vertex (a
+/// non-manifold vertex), the walk continues along the unused outgoing edge
+/// that comes first in edge order, which keeps the result deterministic.
+pub fn boundary_loops(mesh: &TriMesh) -> Vec<Vec<u32>> {
+    let edges = Edges::new(mesh);
+    // Directed boundary half-edges, oriented as in their triangle.
+    let mut directed = Vec::new();
+    for e in edges.boundary_edges() {
+        let t = edges.edge_triangles.row(e as usize)[0] as usize;
+        let tri = mesh.triangles[t];
+        let k = (0..3)
+            .find(|&k| edges.triangle_edges[t][k] == e)
+            .expect("edge of its triangle");
+        directed.push((tri[k], tri[(k + 1) % 3]));
+    }
+    directed.sort_unstable();
+    let outgoing = Csr::from_pairs(
+        mesh.vertex_count(),
+        directed
+            .iter()
+            .enumerate()
+            .map(|(i, &(a, _))| (a, i as u32)),
+    );
+    let mut used = vec![false; directed.len()];
+    let mut loops = Vec::new();
+    for start in 0..directed.len() {
+        if used[start] {
+            continue;
+        }
+        let mut cycle = Vec::new();
+        let mut h = start;
+        loop {
+            used[h] = true;
+            let (a, b) = directed[h];
+            cycle.push(a);
+            match outgoing
+                .row(b as usize)
+                .iter()
+                .find(|&&next| !used[next as usize])
+            {
+                Some(&next) => h = next as usize,
+                None => break, // closed (back at the start) or an open chain
+            }
+        }
+        let min_pos = cycle
+            .iter()
+            .enumerate()
+            .min_by_key(|&(_, &v)| v)
+            .map(|(i, _)| i);
+        cycle.rotate_left(min_pos.unwrap_or(0));
+        loops.push(cycle);
+    }
+    loops.sort_by_key(|l| l[0]);
+    loops
+}
+
+/// A small union-find with path halving and union by size.
+pub(crate) struct UnionFind {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+}
+
+impl UnionFind {
+    pub fn new(n: usize) -> Self {
+        UnionFind {
+            parent: (0..n as u32).collect(),
+            size: vec![1; n],
+        }
+    }
+
+    pub fn find(&mut self, mut x: u32) -> u32 {
+        while self.parent[x as usize] != x {
+            let p = self.parent[x as usize];
+            self.parent[x as usize] = self.parent[p as usize];
+            x = self.parent[x as usize];
+        }
+        x
+    }
+
+    pub fn union(&mut self, a: u32, b: u32) {
+        let (mut a, mut b) = (self.find(a), self.find(b));
+        if a == b {
+            return;
+        }
+        if self.size[a as usize] < self.size[b as usize] {
+            std::mem::swap(&mut a, &mut b);
+        }
+        self.parent[b as usize] = a;
+        self.size[a as usize] += self.size[b as usize];
+    }
+}
+
+/// Connected components over shared vertices.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Components {
+    /// Component of every vertex; components are numbered by decreasing size
+    /// (number of triangles, then vertices), so component 0 is the largest.
+    /// An unreferenced vertex is a component of its own with no triangle.
+    pub vertex_component: Vec<u32>,
+    /// Number of triangles in each component.
+    pub triangle_counts: Vec<usize>,
+    /// Number of vertices in each component.
+    pub vertex_counts: Vec<usize>,
+}
+
+impl Components {
+    pub fn count(&self) -> usize {
+        self.triangle_counts.len()
+    }
+}
+
+/// Splits the mesh into connected components (triangles connected through
+/// shared vertices).
+pub fn connected_components(mesh: &TriMesh) -> Components {
+    let n = mesh.vertex_count();
+    let mut uf = UnionFind::new(n);
+    for t in &mesh.triangles {
+        uf.union(t[0], t[1]);
+        uf.union(t[0], t[2]);
+    }
+    let mut root_id = vec![u32::MAX; n];
+    let mut raw = vec![0u32; n];
+    let mut count = 0u32;
+    for v in 0..n {
+        let r = uf.find(v as u32) as usize;
+        if root_id[r] == u32::MAX {
+            root_id[r] = count;
+            count += 1;
+        }
+        raw[v] = root_id[r];
+    }
+    let mut tri_counts = vec![0usize; count as usize];
+    let mut vert_counts = vec![0usize; count as usize];
+    for t in &mesh.triangles {
+        tri_counts[raw[t[0] as usize] as usize] += 1;
+    }
+    for &c in &raw {
+        vert_counts[c as usize] += 1;
+    }
+    let mut order: Vec<u32> = (0..count).collect();
+    order.sort_by_key(|&c| {
+        (
+            std::cmp::Reverse(tri_counts[c as usize]),
+            std::cmp::Reverse(vert_counts[c as usize]),
+            c,
+        )
+    });
+    let mut rank = vec![0u32; count as usize];
+    for (new, &old) in order.iter().enumerate() {
+        rank[old as usize] = new as u32;
+    }
+    Components {
+        vertex_component: raw.iter().map(|&c| rank[c as usize]).collect(),
+        triangle_counts: order.iter().map(|&c| tri_counts[c as usize]).collect(),
+        vertex_counts: order.iter().map(|&c| vert_counts[c as usize]).collect(),
+    }
+}
+
+/// Groups the corners around every vertex into fans: two corners of vertex
+/// `v` are in one fan when their triangles share an edge at `v` used by
+/// exactly those two triangles. Returns, for every corner `3 t + k`, a fan
+/// representative, plus the number of fans at every vertex.
+pub(crate) fn corner_fans(mesh: &TriMesh, edges: &Edges) -> (Vec<u32>, Vec<u32>) {
+    let mut uf = UnionFind::new(mesh.triangles.len() * 3);
+    let corner_of = |t: u32, v: u32| -> u32 {
+        let tri = mesh.triangles[t as usize];
+        let k = tri
+            .iter()
+            .position(|&w| w == v)
+            .expect("vertex of its triangle");
+        t * 3 + k as u32
+    };
+    for e in 0..edges.len() {
+        if let [f, g] = *edges.edge_triangles.row(e) {
+            for v in edges.edges[e] {
+                uf.union(corner_of(f, v), corner_of(g, v));
+            }
+        }
+    }
+    let mut fan_count = vec![0u32; mesh.vertex_count()];
+    let mut seen_root = vec![false; mesh.triangles.len() * 3];
+    let mut rep = vec![0u32; mesh.triangles.len() * 3];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        for (k, &v) in tri.iter().enumerate() {
+            let c = (t * 3 + k) as u32;
+            let r = uf.find(c);
+            rep[c as usize] = r;
+            if !seen_root[r as usize] {
+                seen_root[r as usize] = true;
+                fan_count[v as usize] += 1;
+            }
+        }
+    }
+    (rep, fan_count)
+}
+
+/// Vertices whose incident triangles do not form a single fan (a "bow-tie"
+/// or a vertex on a non-manifold edge), in increasing order.
+pub fn non_manifold_vertices(mesh: &TriMesh) -> Vec<u32> {
+    let edges = Edges::new(mesh);
+    let (_, fans) = corner_fans(mesh, &edges);
+    let mut out: Vec<u32> = (0..mesh.vertex_count() as u32)
+        .filter(|&v| fans[v as usize] > 1)
+        .collect();
+    for e in edges.non_manifold_edges() {
+        out.extend_from_slice(&edges.edges[e as usize]);
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// Vertices that no triangle uses.
+pub fn unreferenced_vertices(mesh: &TriMesh) -> Vec<u32> {
+    let mut used = vec![false; mesh.vertex_count()];
+    for t in &mesh.triangles {
+        for &v in t {
+            used[v as usize] = true;
+        }
+    }
+    (0..mesh.vertex_count() as u32)
+        .filter(|&v| !used[v as usize])
+        .collect()
+}
+
+/// Edges used by exactly two triangles that traverse it in the same
+/// direction: the two triangles disagree on orientation.
+pub fn inconsistently_oriented_edges(mesh: &TriMesh, edges: &Edges) -> Vec<u32> {
+    (0..edges.len())
+        .filter(|&e| {
+            let [f, g] = match *edges.edge_triangles.row(e) {
+                [f, g] => [f, g],
+                _ => return false,
+            };
+            let dir = |t: u32| {
+                let tri = mesh.triangles[t as usize];
+                let k = (0..3)
+                    .find(|&k| edges.triangle_edges[t as usize][k] == e as u32)
+                    .unwrap();
+                tri[k] < tri[(k + 1) % 3]
+            };
+            dir(f) == dir(g)
+        })
+        .map(|e| e as u32)
+        .collect()
+}
+
+/// Euler characteristic V - E + F over the referenced vertices.
+pub fn euler_characteristic(mesh: &TriMesh, edges: &Edges) -> i64 {
+    let referenced = mesh.vertex_count() - unreferenced_vertices(mesh).len();
+    referenced as i64 - edges.len() as i64 + mesh.triangle_count() as i64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::test_meshes::{grid, octahedron};
+
+    #[test]
+    fn grid_edges_and_boundary() {
+        let m = grid(3, |_, _| 0.0);
+        let e = Edges::new(&m);
+        // 3x3 squares: 24 horizontal/vertical edges + 9 diagonals.
+        assert_eq!(e.len(), 33);
+        assert_eq!(e.boundary_edges().len(), 12);
+        assert!(e.non_manifold_edges().is_empty());
+        assert_eq!(euler_characteristic(&m, &e), 1);
+        let loops = boundary_loops(&m);
+        assert_eq!(loops.len(), 1);
+        // Counter-clockwise seen from +z (the normal side): 0 -> 1 -> 2 -> 3 -> 7 ...
+        assert_eq!(loops[0], vec![0, 1, 2, 3, 7, 11, 15, 14, 13, 12, 8, 4]);
+    }
+
+    #[test]
+    fn closed_mesh_has_no_boundary() {
+        let m = octahedron();
+        let e = Edges::new(&m);
+        assert!(boundary_loops(&m).is_empty());
+        assert_eq!(euler_characteristic(&m, &e), 2);
+        assert!(inconsistently_oriented_edges(&m, &e).is_empty());
+        let nb = triangle_neighbors(&m, &e);
+        assert!(nb.iter().flatten().all(|&t| t != u32::MAX));
+    }
+
+    #[test]
+    fn components_sorted_by_size() {
+        let mut m = grid(2, |_, _| 0.0);
+        let offset = m.vertex_count() as u32;
+        let small = octahedron();
+        m.positions.extend(
+            small
+                .positions
+                .iter()
+                .map(|p| p + nalgebra::Vector3::new(10.0, 0.0, 0.0)),
+        );
+        m.triangles.extend(
+            small
+                .triangles
+                .iter()
+                .take(1)
+                .map(|t| t.map(|i| i + offset)),
+        );
+        let c = connected_components(&m);
+        // grid, one triangle, and three unreferenced octahedron vertices.
+        assert_eq!(c.count(), 5);
+        assert_eq!(c.triangle_counts, vec![8, 1, 0, 0, 0]);
+        assert_eq!(c.vertex_component[0], 0);
+        assert_eq!(c.vertex_component[offset as usize], 1);
+        assert_eq!(unreferenced_vertices(&m).len(), 3);
+    }
+
+    #[test]
+    fn bow_tie_and_fin_are_non_manifold() {
+        // Two triangles sharing only vertex 0.
+        let p = vec![nalgebra::Point3::origin(); 5];
+        let bow = TriMesh::new(p.clone(), vec![[0, 1, 2], [0, 3, 4]]);
+        assert_eq!(non_manifold_vertices(&bow), vec![0]);
+        // Three triangles on edge (0, 1).
+        let fin = TriMesh::new(p, vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]]);
+        let e = Edges::new(&fin);
+        assert_eq!(e.non_manifold_edges().len(), 1);
+        assert_eq!(non_manifold_vertices(&fin), vec![0, 1]);
+    }
+}
