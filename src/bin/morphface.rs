@@ -1,1 +1,290 @@
-fn main() {}
+//! The `morphface` command-line program.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use morphface::io::{self, WriteOptions};
+use morphface::mesh::TriMesh;
+use morphface::mesh::geometry::{self, UnitGuess};
+use morphface::mesh::laplacian::{LaplacianKind, laplacian};
+use morphface::mesh::repair::{RepairOptions, repair};
+use morphface::mesh::topology::{self, Edges};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "morphface", version, about = "3D morphable face models: meshes, registration, models")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Mesh statistics and problems: counts, bounding box, unit guess,
+    /// boundary loops, components, non-manifold and degenerate elements,
+    /// and what a repair would change.
+    ///
+    /// Example: morphface inspect scan.ply --json
+    Inspect {
+        /// Mesh file (.ply, .obj, .off, .stl, .wrl).
+        mesh: PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Writes the Laplacian of a mesh as read (no repair, vertex order kept)
+    /// in Matrix Market coordinate format (1-based, all entries listed).
+    /// Off-diagonal entries are the positive edge weights, the diagonal is
+    /// minus their sum.
+    ///
+    /// Example: morphface laplacian --mesh face.ply --kind cotangent --out L.mtx
+    Laplacian {
+        #[arg(long)]
+        mesh: PathBuf,
+        #[arg(long, value_enum, default_value_t = Kind::Cotangent)]
+        kind: Kind,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Converts between mesh formats (by extension). The input may also be an
+    /// ICT-style .npz archive, whose neutral face is read.
+    ///
+    /// Example: morphface convert scan.obj scan.ply --repair
+    Convert {
+        input: PathBuf,
+        output: PathBuf,
+        /// Write ASCII PLY/STL instead of binary.
+        #[arg(long)]
+        ascii: bool,
+        /// Write PLY positions as 32-bit floats.
+        #[arg(long)]
+        float32: bool,
+        /// Repair the mesh (degenerate, duplicate, non-manifold, unreferenced) first.
+        #[arg(long)]
+        repair: bool,
+        /// With an .npz input: also write its landmark vertex indices, one per line.
+        #[arg(long)]
+        landmark_indices: Option<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Kind {
+    Uniform,
+    Cotangent,
+}
+
+type Result<T> = std::result::Result<T, String>;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Inspect { mesh, json } => inspect(&mesh, json),
+        Command::Laplacian { mesh, kind, out } => write_laplacian(&mesh, kind, &out),
+        Command::Convert { input, output, ascii, float32, repair, landmark_indices } => {
+            convert(&input, &output, WriteOptions { binary: !ascii, single_precision: float32 }, repair, landmark_indices.as_deref())
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("morphface: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn load(path: &Path) -> Result<TriMesh> {
+    io::read_mesh(path).map_err(|e| e.to_string())
+}
+
+#[derive(Serialize)]
+struct Inspection {
+    file: String,
+    vertices: usize,
+    triangles: usize,
+    attributes: Vec<&'static str>,
+    bounding_box: Option<[[f64; 3]; 2]>,
+    units_guess: UnitGuess,
+    mean_edge_length: f64,
+    surface_area: f64,
+    edges: usize,
+    boundary_edges: usize,
+    boundary_loop_lengths: Vec<usize>,
+    components: usize,
+    largest_component_triangles: usize,
+    euler_characteristic: i64,
+    problems: Problems,
+    repair_would_change: morphface::mesh::repair::RepairReport,
+}
+
+#[derive(Serialize)]
+struct Problems {
+    non_finite_vertices: usize,
+    unreferenced_vertices: usize,
+    degenerate_triangles: usize,
+    non_manifold_edges: usize,
+    non_manifold_vertices: usize,
+    inconsistently_oriented_edges: usize,
+}
+
+fn inspect(path: &Path, json: bool) -> Result<()> {
+    let mesh = load(path)?;
+    let edges = Edges::new(&mesh);
+    let non_finite = mesh.positions.iter().filter(|p| !p.iter().all(|x| x.is_finite())).count();
+    let finite_mesh = non_finite == 0;
+    let mut repaired = mesh.clone();
+    let report = repair(&mut repaired, &RepairOptions::default()).map_err(|e| e.to_string())?;
+    let components = topology::connected_components(&mesh);
+    let mut attributes = Vec::new();
+    if mesh.normals.is_some() {
+        attributes.push("normals");
+    }
+    if mesh.colors.is_some() {
+        attributes.push("colours");
+    }
+    if mesh.uvs.is_some() {
+        attributes.push("texture coordinates");
+    }
+    let r = Inspection {
+        file: path.display().to_string(),
+        vertices: mesh.vertex_count(),
+        triangles: mesh.triangle_count(),
+        attributes,
+        bounding_box: if finite_mesh {
+            geometry::bounding_box(&mesh).map(|(lo, hi)| [[lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z]])
+        } else {
+            geometry::bounding_box(&repaired).map(|(lo, hi)| [[lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z]])
+        },
+        units_guess: geometry::guess_units(&repaired),
+        mean_edge_length: geometry::mean_edge_length(&repaired, &Edges::new(&repaired)),
+        surface_area: geometry::face_areas(&repaired).iter().sum(),
+        edges: edges.len(),
+        boundary_edges: edges.boundary_edges().len(),
+        boundary_loop_lengths: topology::boundary_loops(&mesh).iter().map(Vec::len).collect(),
+        components: components.count(),
+        largest_component_triangles: components.triangle_counts.first().copied().unwrap_or(0),
+        euler_characteristic: topology::euler_characteristic(&mesh, &edges),
+        problems: Problems {
+            non_finite_vertices: non_finite,
+            unreferenced_vertices: topology::unreferenced_vertices(&mesh).len(),
+            degenerate_triangles: report.degenerate_triangles_removed,
+            non_manifold_edges: edges.non_manifold_edges().len(),
+            non_manifold_vertices: topology::non_manifold_vertices(&mesh).len(),
+            inconsistently_oriented_edges: topology::inconsistently_oriented_edges(&mesh, &edges).len(),
+        },
+        repair_would_change: report,
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?);
+        return Ok(());
+    }
+    println!("{}", r.file);
+    println!("  vertices {}, triangles {}, edges {}", r.vertices, r.triangles, r.edges);
+    if !r.attributes.is_empty() {
+        println!("  attributes: {}", r.attributes.join(", "));
+    }
+    if let Some([lo, hi]) = r.bounding_box {
+        println!("  bounding box [{:.6}, {:.6}, {:.6}] .. [{:.6}, {:.6}, {:.6}]", lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]);
+    }
+    println!("  units (guess from size): {:?}", r.units_guess);
+    println!("  mean edge length {:.6}, surface area {:.6}", r.mean_edge_length, r.surface_area);
+    println!(
+        "  boundary: {} edges in {} loops {:?}",
+        r.boundary_edges,
+        r.boundary_loop_lengths.len(),
+        &r.boundary_loop_lengths[..r.boundary_loop_lengths.len().min(12)]
+    );
+    println!(
+        "  components {} (largest {} triangles), Euler characteristic {}",
+        r.components, r.largest_component_triangles, r.euler_characteristic
+    );
+    let p = &r.problems;
+    println!(
+        "  problems: {} non-finite vertices, {} unreferenced vertices, {} degenerate triangles, {} non-manifold edges, {} non-manifold vertices, {} inconsistently oriented edges",
+        p.non_finite_vertices,
+        p.unreferenced_vertices,
+        p.degenerate_triangles,
+        p.non_manifold_edges,
+        p.non_manifold_vertices,
+        p.inconsistently_oriented_edges
+    );
+    let c = &r.repair_would_change;
+    if c.is_clean() {
+        println!("  repair: nothing to change");
+    } else {
+        println!(
+            "  repair would: remove {} non-finite vertices, {} degenerate and {} duplicate triangles, detach {} triangles from {} non-manifold edges, split {} vertices, remove {} unreferenced vertices -> {} vertices, {} triangles",
+            c.non_finite_vertices_removed,
+            c.degenerate_triangles_removed,
+            c.duplicate_triangles_removed,
+            c.triangles_detached,
+            c.non_manifold_edges,
+            c.non_manifold_vertices_split,
+            c.unreferenced_vertices_removed,
+            c.vertices_out,
+            c.triangles_out
+        );
+    }
+    Ok(())
+}
+
+fn write_laplacian(mesh_path: &Path, kind: Kind, out: &Path) -> Result<()> {
+    let mesh = load(mesh_path)?;
+    let kind = match kind {
+        Kind::Uniform => LaplacianKind::Uniform,
+        Kind::Cotangent => LaplacianKind::Cotangent,
+    };
+    let l = laplacian(&mesh, kind).map_err(|e| format!("{}: {e}", mesh_path.display()))?;
+    io::write_atomically(out, |w| {
+        let e = |r: std::io::Result<()>| r.map_err(|source| io::IoError::Os { path: out.to_path_buf(), source });
+        e(writeln!(w, "%%MatrixMarket matrix coordinate real general"))?;
+        e(writeln!(w, "% {:?} Laplacian of {} (morphface {})", kind, mesh_path.display(), env!("CARGO_PKG_VERSION")))?;
+        e(writeln!(w, "{} {} {}", l.rows(), l.cols(), l.nnz()))?;
+        for (v, (i, j)) in l.iter() {
+            e(writeln!(w, "{} {} {}", i + 1, j + 1, v))?;
+        }
+        Ok(())
+    })
+    .map_err(|e| e.to_string())?;
+    eprintln!("wrote {} ({}x{}, {} entries)", out.display(), l.rows(), l.cols(), l.nnz());
+    Ok(())
+}
+
+fn convert(input: &Path, output: &Path, options: WriteOptions, do_repair: bool, landmark_indices: Option<&Path>) -> Result<()> {
+    let is_npz = input.extension().is_some_and(|e| e.eq_ignore_ascii_case("npz"));
+    let (mut mesh, landmarks) = if is_npz {
+        let (m, l) = io::npz::read_ict_template(input).map_err(|e| e.to_string())?;
+        (m, Some(l))
+    } else {
+        (load(input)?, None)
+    };
+    let mut map: Option<Vec<u32>> = None;
+    if do_repair {
+        let report = repair(&mut mesh, &RepairOptions::default()).map_err(|e| e.to_string())?;
+        eprintln!("repair: {}", serde_json::to_string(&report).map_err(|e| e.to_string())?);
+        map = Some(report.vertex_map);
+    }
+    io::write_mesh(output, &mesh, options).map_err(|e| e.to_string())?;
+    match (landmark_indices, landmarks) {
+        (Some(path), Some(l)) => {
+            let l: Vec<u32> = match &map {
+                Some(m) => l.iter().map(|&v| m[v as usize]).collect(),
+                None => l,
+            };
+            if l.contains(&u32::MAX) {
+                return Err("a landmark vertex was removed by the repair".into());
+            }
+            io::write_atomically(path, |w| {
+                for v in &l {
+                    writeln!(w, "{v}").map_err(|source| io::IoError::Os { path: path.to_path_buf(), source })?;
+                }
+                Ok(())
+            })
+            .map_err(|e| e.to_string())?;
+        }
+        (Some(_), None) => return Err("--landmark-indices needs an .npz input".into()),
+        _ => {}
+    }
+    Ok(())
+}

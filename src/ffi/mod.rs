@@ -1,2 +1,72 @@
-//! The C ABI.
+//! The C ABI, declared in `include/morphface.h` (generated from this module
+//! by cbindgen; do not edit the header by hand).
+//!
+//! Conventions, the same for every entry point:
+//! - Fallible functions return an `mf_status` (`MF_OK` = 0); the message of
+//!   the last call on the calling thread is `mf_last_error_message()`.
+//! - No panic crosses the boundary: a bug becomes `MF_ERROR_INTERNAL`.
+//! - Handles (`mf_mesh*`) are created by `*_create`/`*_load`/`*_clone`, owned
+//!   by the caller and freed by the matching `*_destroy`, which accepts NULL.
+//!   Outputs through `T** out` are written only on success.
+//! - Buffers passed in (views, arrays, strings) are borrowed for the call
+//!   only; the library never keeps a caller pointer.
+//! - Variable-size results are returned in two calls: a size query with NULL
+//!   arrays, then a call with arrays of at least that size.
+//! - Units are those of the data (no rescaling); coordinates are
+//!   right-handed; triangles counter-clockwise around their normal.
+//! - Versioned structures start with `uint32_t struct_size`.
+
+pub mod landmarks;
+pub mod mesh;
+pub mod status;
 pub mod version;
+pub mod views;
+
+use status::FfiError;
+use std::ffi::{CStr, c_char};
+use std::path::PathBuf;
+
+/// Borrows a handle, or reports which argument was NULL.
+///
+/// # Safety
+/// `p` must be NULL or point to a live object.
+pub(crate) unsafe fn reference<'a, T>(p: *const T, name: &str) -> Result<&'a T, FfiError> {
+    unsafe { p.as_ref() }.ok_or_else(|| FfiError::null(name))
+}
+
+/// Borrows a handle mutably, or reports which argument was NULL.
+///
+/// # Safety
+/// `p` must be NULL or point to a live object not otherwise borrowed.
+pub(crate) unsafe fn reference_mut<'a, T>(p: *mut T, name: &str) -> Result<&'a mut T, FfiError> {
+    unsafe { p.as_mut() }.ok_or_else(|| FfiError::null(name))
+}
+
+/// Checks an output pointer.
+pub(crate) fn out_ptr<T>(p: *mut T, name: &str) -> Result<*mut T, FfiError> {
+    if p.is_null() { Err(FfiError::null(name)) } else { Ok(p) }
+}
+
+/// A file path from a NUL-terminated string (bytes taken as they are on Unix).
+///
+/// # Safety
+/// `p` must be NULL or a NUL-terminated string.
+pub(crate) unsafe fn c_path(p: *const c_char, name: &str) -> Result<PathBuf, FfiError> {
+    if p.is_null() {
+        return Err(FfiError::null(name));
+    }
+    let bytes = unsafe { CStr::from_ptr(p) }.to_bytes();
+    if bytes.is_empty() {
+        return Err(FfiError::invalid(format!("argument '{name}' is an empty path")));
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        Ok(PathBuf::from(std::ffi::OsStr::from_bytes(bytes)))
+    }
+    #[cfg(not(unix))]
+    {
+        let s = std::str::from_utf8(bytes).map_err(|_| FfiError::invalid(format!("argument '{name}' is not UTF-8")))?;
+        Ok(PathBuf::from(s))
+    }
+}

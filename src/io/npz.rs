@@ -37,7 +37,7 @@ pub fn read_array(path: &Path, name: &str) -> Result<Array, IoError> {
     let shape = npy.shape().to_vec();
     let dtype = npy.dtype();
     let descr = dtype.descr();
-    let data: Vec<f64> = match descr.trim_start_matches(['<', '>', '|', '=']) {
+    let data: Vec<f64> = match descr.trim_matches('\'').trim_start_matches(['<', '>', '|', '=']) {
         "f4" => npy
             .into_vec::<f32>()
             .map_err(os)?

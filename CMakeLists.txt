@@ -1,0 +1,78 @@
+# Builds the morphface Rust crate with cargo and packages it for CMake users:
+#   cmake -S . -B build && cmake --build build && cmake --install build --prefix /opt/morphface
+# then, in a consumer:  find_package(MorphFace 0.1 REQUIRED)
+#                       target_link_libraries(app PRIVATE MorphFace::morphface)   # or ::morphface_static
+# It also works through add_subdirectory(morphface), which defines the same targets.
+cmake_minimum_required(VERSION 3.16)
+project(MorphFace VERSION 0.1.0 LANGUAGES C CXX
+        DESCRIPTION "3D morphable models of human faces with expressions")
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+find_package(Threads REQUIRED)
+
+set(MORPHFACE_ABI_VERSION 1)
+find_program(CARGO cargo HINTS $ENV{HOME}/.cargo/bin REQUIRED)
+set(MORPHFACE_CARGO_TARGET_DIR "${CMAKE_CURRENT_BINARY_DIR}/cargo" CACHE PATH "cargo --target-dir for the Rust build")
+set(MORPHFACE_CARGO_PROFILE release CACHE STRING "cargo profile (release or dev)")
+set(_profile_dir ${MORPHFACE_CARGO_PROFILE})
+if(_profile_dir STREQUAL "dev")
+  set(_profile_dir debug)
+endif()
+set(_out "${MORPHFACE_CARGO_TARGET_DIR}/${_profile_dir}")
+set(MORPHFACE_SHARED "${_out}/libmorphface.so")
+set(MORPHFACE_STATIC "${_out}/libmorphface.a")
+# The libraries a Rust static library needs on the consumer's link line
+# (`cargo rustc -- --print native-static-libs`).
+set(MORPHFACE_STATIC_DEPS Threads::Threads dl m rt util)
+
+# cargo decides itself what is out of date, so the command always runs.
+add_custom_target(morphface_cargo ALL
+  COMMAND "${CARGO}" build --locked --lib --profile ${MORPHFACE_CARGO_PROFILE}
+          --manifest-path "${CMAKE_CURRENT_SOURCE_DIR}/Cargo.toml"
+          --target-dir "${MORPHFACE_CARGO_TARGET_DIR}"
+  BYPRODUCTS "${MORPHFACE_SHARED}" "${MORPHFACE_STATIC}"
+  WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}"
+  COMMENT "cargo build morphface (${MORPHFACE_CARGO_PROFILE})"
+  USES_TERMINAL)
+
+# Build-tree targets, for add_subdirectory users.
+add_library(morphface_shared_imported SHARED IMPORTED GLOBAL)
+set_target_properties(morphface_shared_imported PROPERTIES
+  IMPORTED_LOCATION "${MORPHFACE_SHARED}"
+  IMPORTED_SONAME "libmorphface.so.${MORPHFACE_ABI_VERSION}"
+  INTERFACE_INCLUDE_DIRECTORIES "${CMAKE_CURRENT_SOURCE_DIR}/include")
+add_dependencies(morphface_shared_imported morphface_cargo)
+add_library(morphface_static_imported STATIC IMPORTED GLOBAL)
+set_target_properties(morphface_static_imported PROPERTIES
+  IMPORTED_LOCATION "${MORPHFACE_STATIC}"
+  INTERFACE_INCLUDE_DIRECTORIES "${CMAKE_CURRENT_SOURCE_DIR}/include"
+  INTERFACE_LINK_LIBRARIES "${MORPHFACE_STATIC_DEPS}")
+add_dependencies(morphface_static_imported morphface_cargo)
+if(NOT TARGET MorphFace::morphface)
+  add_library(MorphFace::morphface ALIAS morphface_shared_imported)
+  add_library(MorphFace::morphface_static ALIAS morphface_static_imported)
+endif()
+
+# Installation: the shared library under its SONAME plus the development
+# symlink, the static library, both headers, the CMake package and a pkg-config file.
+install(FILES "${MORPHFACE_SHARED}" DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        RENAME "libmorphface.so.${MORPHFACE_ABI_VERSION}")
+install(CODE "execute_process(COMMAND \${CMAKE_COMMAND} -E create_symlink libmorphface.so.${MORPHFACE_ABI_VERSION}
+  \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_LIBDIR}/libmorphface.so\")")
+install(FILES "${MORPHFACE_STATIC}" DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(FILES include/morphface.h include/morphface.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+set(MORPHFACE_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/MorphFace)
+configure_package_config_file(cmake/MorphFaceConfig.cmake.in
+  "${CMAKE_CURRENT_BINARY_DIR}/MorphFaceConfig.cmake"
+  INSTALL_DESTINATION ${MORPHFACE_INSTALL_CMAKEDIR}
+  PATH_VARS CMAKE_INSTALL_INCLUDEDIR CMAKE_INSTALL_LIBDIR)
+# 0.x releases are compatible within a minor version only.
+write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/MorphFaceConfigVersion.cmake"
+  COMPATIBILITY SameMinorVersion)
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/MorphFaceConfig.cmake"
+              "${CMAKE_CURRENT_BINARY_DIR}/MorphFaceConfigVersion.cmake"
+        DESTINATION ${MORPHFACE_INSTALL_CMAKEDIR})
+configure_file(cmake/morphface.pc.in "${CMAKE_CURRENT_BINARY_DIR}/morphface.pc" @ONLY)
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/morphface.pc" DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

@@ -1,0 +1,403 @@
+/*
+ * morphface: header-only C++17 wrapper over the C API in morphface.h.
+ *
+ * - RAII handles (morphface::Mesh), copyable (deep copy) and movable.
+ * - Every failing call throws morphface::Error, which carries the mf_status
+ *   and the library's message.
+ * - Adapters for Eigen, OpenCV and PCL types are compiled only when that
+ *   library's headers are included *before* this one:
+ *     Eigen  (any Eigen header)        -> points_view(matrix), to_eigen(...)
+ *     OpenCV (opencv2/core.hpp)        -> points_view(cv::Mat), to_cv_mat(...)
+ *     PCL    (pcl/point_cloud.h, ...)  -> points_view(cloud), from_pcl(...), to_pcl(...)
+ *   The views read the caller's memory in place (no copy on the caller's
+ *   side); the library copies what it keeps.
+ *
+ * Units are those of the data; coordinates are right-handed; triangles are
+ * counter-clockwise around their normal.
+ */
+#ifndef MORPHFACE_HPP
+#define MORPHFACE_HPP
+
+#include "morphface.h"
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+namespace morphface {
+
+/** A failed library call: the status code and the library's message. */
+class Error : public std::runtime_error {
+public:
+    Error(mf_status status, const std::string& message)
+        : std::runtime_error(std::string(mf_status_name(status)) + ": " + message), status_(status) {}
+    /** The MF_ERROR_* code. */
+    mf_status status() const noexcept { return status_; }
+
+private:
+    mf_status status_;
+};
+
+/** Throws morphface::Error unless `status` is MF_OK. */
+inline void check(mf_status status) {
+    if (status != MF_OK) throw Error(status, mf_last_error_message());
+}
+
+/** Throws when the linked library's ABI differs from this header's. */
+inline void check_abi() {
+    if (mf_abi_version() != MF_ABI_VERSION)
+        throw Error(MF_ERROR_UNSUPPORTED, "morphface library ABI " + std::to_string(mf_abi_version()) +
+                                              " does not match header ABI " + std::to_string(MF_ABI_VERSION));
+}
+
+using Point = std::array<double, 3>;
+using Triangle = std::array<std::uint32_t, 3>;
+
+namespace detail {
+template <typename T> constexpr mf_scalar_type scalar_type() {
+    static_assert(std::is_same<T, float>::value || std::is_same<T, double>::value,
+                  "morphface points are float or double");
+    return std::is_same<T, float>::value ? MF_SCALAR_FLOAT32 : MF_SCALAR_FLOAT64;
+}
+template <typename T> constexpr mf_index_type index_type() {
+    static_assert(sizeof(T) == 4 && std::is_integral<T>::value, "morphface indices are 32-bit integers");
+    return std::is_signed<T>::value ? MF_INDEX_INT32 : MF_INDEX_UINT32;
+}
+}  // namespace detail
+
+/** A view of `count` points, x y z interleaved with `point_stride` bytes between points. */
+template <typename T>
+mf_points_view points_view(const T* xyz, std::size_t count, std::size_t point_stride = 3 * sizeof(T),
+                           std::size_t coord_stride = sizeof(T)) {
+    return mf_points_view{xyz, count, point_stride, coord_stride, detail::scalar_type<T>()};
+}
+
+/** A writable view of `count` points, laid out as in points_view. */
+template <typename T>
+mf_points_buffer points_buffer(T* xyz, std::size_t count, std::size_t point_stride = 3 * sizeof(T),
+                               std::size_t coord_stride = sizeof(T)) {
+    return mf_points_buffer{xyz, count, point_stride, coord_stride, detail::scalar_type<T>()};
+}
+
+/** A view of `count` triangles of 3 indices, `triangle_stride` bytes apart. */
+template <typename I>
+mf_indices_view indices_view(const I* idx, std::size_t count, std::size_t triangle_stride = 3 * sizeof(I),
+                             std::size_t index_stride = sizeof(I)) {
+    return mf_indices_view{idx, count, triangle_stride, index_stride, detail::index_type<I>()};
+}
+
+inline mf_points_view points_view(const std::vector<Point>& p) { return points_view(p.empty() ? nullptr : p[0].data(), p.size()); }
+inline mf_indices_view indices_view(const std::vector<Triangle>& t) { return indices_view(t.empty() ? nullptr : t[0].data(), t.size()); }
+
+/** A sparse matrix in CSR form (row i: columns[row_offsets[i] .. row_offsets[i+1]]). */
+struct Csr {
+    std::size_t rows = 0;
+    std::vector<std::size_t> row_offsets;
+    std::vector<std::uint32_t> columns;
+    std::vector<double> values;
+};
+
+/** An owned triangle mesh (positions double, indices uint32). */
+class Mesh {
+public:
+    Mesh() = default;
+    /** Takes ownership of a handle from the C API. */
+    explicit Mesh(mf_mesh* adopt) noexcept : h_(adopt) {}
+    /** Copies vertices and triangles from caller memory and validates them. */
+    Mesh(const mf_points_view& vertices, const mf_indices_view& triangles) { check(mf_mesh_create(vertices, triangles, &h_)); }
+    Mesh(const std::vector<Point>& vertices, const std::vector<Triangle>& triangles)
+        : Mesh(points_view(vertices), indices_view(triangles)) {}
+    Mesh(const Mesh& other) {
+        if (other.h_) check(mf_mesh_clone(other.h_, &h_));
+    }
+    Mesh(Mesh&& other) noexcept : h_(other.h_) { other.h_ = nullptr; }
+    Mesh& operator=(Mesh other) noexcept {
+        std::swap(h_, other.h_);
+        return *this;
+    }
+    ~Mesh() { mf_mesh_destroy(h_); }
+
+    /** Loads PLY, OBJ, OFF, STL or VRML 2.0 (by extension), unrepaired. */
+    static Mesh load(const std::string& path) {
+        mf_mesh* h = nullptr;
+        check(mf_mesh_load(path.c_str(), &h));
+        return Mesh(h);
+    }
+    /** Saves by extension; flags: MF_SAVE_ASCII, MF_SAVE_FLOAT32. Atomic. */
+    void save(const std::string& path, std::uint32_t flags = 0) const { check(mf_mesh_save(h_, path.c_str(), flags)); }
+
+    mf_mesh* get() const noexcept { return h_; }
+    mf_mesh* release() noexcept { return std::exchange(h_, nullptr); }
+    explicit operator bool() const noexcept { return h_ != nullptr; }
+
+    std::size_t vertex_count() const {
+        std::size_t v = 0;
+        check(mf_mesh_counts(h_, &v, nullptr));
+        return v;
+    }
+    std::size_t triangle_count() const {
+        std::size_t t = 0;
+        check(mf_mesh_counts(h_, nullptr, &t));
+        return t;
+    }
+    std::vector<Point> vertices() const {
+        std::vector<Point> p(vertex_count());
+        check(mf_mesh_get_vertices(h_, points_buffer(p.empty() ? nullptr : p[0].data(), p.size())));
+        return p;
+    }
+    /** Writes the vertices into caller memory (count must equal vertex_count()). */
+    void get_vertices(const mf_points_buffer& out) const { check(mf_mesh_get_vertices(h_, out)); }
+    /** Replaces the vertex positions (same count), keeping the triangles. */
+    void set_vertices(const mf_points_view& v) { check(mf_mesh_set_vertices(h_, v)); }
+    std::vector<Triangle> triangles() const {
+        std::vector<Triangle> t(triangle_count());
+        check(mf_mesh_get_triangles(h_, mf_indices_buffer{t.empty() ? nullptr : t[0].data(), t.size(), 12, 4, MF_INDEX_UINT32}));
+        return t;
+    }
+    void validate() const { check(mf_mesh_validate(h_)); }
+
+    /** Repairs in place; `options` nullptr means defaults. */
+    mf_repair_report repair(const mf_repair_options* options = nullptr) {
+        mf_repair_report r{};
+        r.struct_size = sizeof r;
+        check(mf_mesh_repair(h_, options, &r));
+        return r;
+    }
+    std::vector<Point> vertex_normals(mf_normal_weighting w = MF_NORMALS_ANGLE) const {
+        std::vector<Point> n(vertex_count());
+        check(mf_mesh_vertex_normals(h_, w, points_buffer(n.empty() ? nullptr : n[0].data(), n.size())));
+        return n;
+    }
+    std::vector<Point> face_normals() const {
+        std::vector<Point> n(triangle_count());
+        check(mf_mesh_face_normals(h_, points_buffer(n.empty() ? nullptr : n[0].data(), n.size())));
+        return n;
+    }
+    std::vector<double> face_areas() const {
+        std::vector<double> a(triangle_count());
+        check(mf_mesh_face_areas(h_, a.data(), a.size()));
+        return a;
+    }
+    std::vector<double> vertex_areas(mf_area_kind kind = MF_AREAS_VORONOI) const {
+        std::vector<double> a(vertex_count());
+        check(mf_mesh_vertex_areas(h_, kind, a.data(), a.size()));
+        return a;
+    }
+    std::pair<Point, Point> bounding_box() const {
+        std::pair<Point, Point> b;
+        check(mf_mesh_bounding_box(h_, b.first.data(), b.second.data()));
+        return b;
+    }
+    double mean_edge_length() const {
+        double l = 0;
+        check(mf_mesh_mean_edge_length(h_, &l));
+        return l;
+    }
+    mf_topology_info topology() const {
+        mf_topology_info t{};
+        t.struct_size = sizeof t;
+        check(mf_mesh_topology(h_, &t));
+        return t;
+    }
+    /** Component of every vertex (0 = largest). */
+    std::vector<std::uint32_t> components(std::size_t* count = nullptr) const {
+        std::vector<std::uint32_t> labels(vertex_count());
+        check(mf_mesh_components(h_, labels.data(), labels.size(), count));
+        return labels;
+    }
+    /** Ordered boundary loops, each starting at its smallest vertex. */
+    std::vector<std::vector<std::uint32_t>> boundary_loops() const {
+        std::size_t loops = 0, verts = 0;
+        check(mf_mesh_boundary_loops(h_, nullptr, 0, nullptr, 0, &loops, &verts));
+        std::vector<std::size_t> offsets(loops + 1);
+        std::vector<std::uint32_t> flat(verts);
+        check(mf_mesh_boundary_loops(h_, offsets.data(), offsets.size(), flat.data(), flat.size(), &loops, &verts));
+        std::vector<std::vector<std::uint32_t>> out(loops);
+        for (std::size_t i = 0; i < loops; ++i) out[i].assign(flat.begin() + offsets[i], flat.begin() + offsets[i + 1]);
+        return out;
+    }
+    /** The uniform or cotangent Laplacian (off-diagonal = positive weights, rows sum to 0). */
+    Csr laplacian(mf_laplacian_kind kind = MF_LAPLACIAN_COTANGENT) const {
+        Csr c;
+        std::size_t nnz = 0;
+        check(mf_mesh_laplacian(h_, kind, nullptr, 0, nullptr, nullptr, 0, &c.rows, &nnz));
+        c.row_offsets.resize(c.rows + 1);
+        c.columns.resize(nnz);
+        c.values.resize(nnz);
+        check(mf_mesh_laplacian(h_, kind, c.row_offsets.data(), c.row_offsets.size(), c.columns.data(), c.values.data(),
+                                nnz, &c.rows, &nnz));
+        return c;
+    }
+
+private:
+    mf_mesh* h_ = nullptr;
+};
+
+/** Landmarks from a file (text x y z, .pp, .lm3, .bnd); missing ones are NaN. */
+inline std::vector<Point> load_landmarks(const std::string& path) {
+    std::size_t n = 0;
+    check(mf_landmarks_load(path.c_str(), nullptr, 0, &n));
+    std::vector<Point> p(n);
+    check(mf_landmarks_load(path.c_str(), n ? p[0].data() : nullptr, n, &n));
+    return p;
+}
+
+}  // namespace morphface
+
+/* ------------------------------------------------------------------ Eigen */
+#if defined(EIGEN_WORLD_VERSION) && !defined(MORPHFACE_NO_EIGEN)
+namespace morphface {
+/** A view of an N x 3 Eigen matrix (row- or column-major, blocks and maps too). */
+template <typename Derived> mf_points_view points_view(const Eigen::DenseBase<Derived>& m) {
+    using S = typename Derived::Scalar;
+    if (m.cols() != 3) throw Error(MF_ERROR_INVALID_ARGUMENT, "an Eigen points matrix must have 3 columns");
+    return mf_points_view{m.derived().data(), static_cast<std::size_t>(m.rows()),
+                          static_cast<std::size_t>(m.derived().rowStride()) * sizeof(S),
+                          static_cast<std::size_t>(m.derived().colStride()) * sizeof(S), detail::scalar_type<S>()};
+}
+/** A writable view of an N x 3 Eigen matrix. */
+template <typename Derived> mf_points_buffer points_buffer(Eigen::DenseBase<Derived>& m) {
+    using S = typename Derived::Scalar;
+    if (m.cols() != 3) throw Error(MF_ERROR_INVALID_ARGUMENT, "an Eigen points matrix must have 3 columns");
+    return mf_points_buffer{m.derived().data(), static_cast<std::size_t>(m.rows()),
+                            static_cast<std::size_t>(m.derived().rowStride()) * sizeof(S),
+                            static_cast<std::size_t>(m.derived().colStride()) * sizeof(S), detail::scalar_type<S>()};
+}
+/** A view of an F x 3 Eigen matrix of 32-bit indices. */
+template <typename Derived> mf_indices_view indices_view(const Eigen::DenseBase<Derived>& f) {
+    using I = typename Derived::Scalar;
+    if (f.cols() != 3) throw Error(MF_ERROR_INVALID_ARGUMENT, "an Eigen triangle matrix must have 3 columns");
+    return mf_indices_view{f.derived().data(), static_cast<std::size_t>(f.rows()),
+                           static_cast<std::size_t>(f.derived().rowStride()) * sizeof(I),
+                           static_cast<std::size_t>(f.derived().colStride()) * sizeof(I), detail::index_type<I>()};
+}
+using VerticesXd = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
+using TrianglesXi = Eigen::Matrix<std::int32_t, Eigen::Dynamic, 3, Eigen::RowMajor>;
+/** A mesh from Eigen V (N x 3, float or double) and F (F x 3, int32 or uint32). */
+template <typename DV, typename DF> Mesh from_eigen(const Eigen::DenseBase<DV>& V, const Eigen::DenseBase<DF>& F) {
+    return Mesh(points_view(V), indices_view(F));
+}
+inline VerticesXd to_eigen_vertices(const Mesh& mesh) {
+    VerticesXd V(static_cast<Eigen::Index>(mesh.vertex_count()), 3);
+    mesh.get_vertices(points_buffer(V));
+    return V;
+}
+inline TrianglesXi to_eigen_triangles(const Mesh& mesh) {
+    TrianglesXi F(static_cast<Eigen::Index>(mesh.triangle_count()), 3);
+    check(mf_mesh_get_triangles(mesh.get(), mf_indices_buffer{F.data(), static_cast<std::size_t>(F.rows()), 12, 4, MF_INDEX_INT32}));
+    return F;
+}
+}  // namespace morphface
+#if defined(EIGEN_SPARSECORE_MODULE_H)
+namespace morphface {
+/** The Laplacian as an Eigen sparse matrix (same convention as Mesh::laplacian). */
+inline Eigen::SparseMatrix<double, Eigen::RowMajor> to_eigen(const Csr& c) {
+    std::vector<Eigen::Triplet<double>> t;
+    t.reserve(c.values.size());
+    for (std::size_t i = 0; i < c.rows; ++i)
+        for (std::size_t k = c.row_offsets[i]; k < c.row_offsets[i + 1]; ++k)
+            t.emplace_back(static_cast<int>(i), static_cast<int>(c.columns[k]), c.values[k]);
+    Eigen::SparseMatrix<double, Eigen::RowMajor> m(static_cast<Eigen::Index>(c.rows), static_cast<Eigen::Index>(c.rows));
+    m.setFromTriplets(t.begin(), t.end());
+    return m;
+}
+}  // namespace morphface
+#endif
+#endif
+
+/* ----------------------------------------------------------------- OpenCV */
+#if defined(CV_VERSION_MAJOR) && !defined(MORPHFACE_NO_OPENCV)
+namespace morphface {
+/** A view of points in a cv::Mat: CV_32FC3/CV_64FC3 (N x 1 or 1 x N), or an
+ *  N x 3 single-channel CV_32F/CV_64F matrix. Rows may be padded. */
+inline mf_points_view points_view(const cv::Mat& m) {
+    const int depth = m.depth();
+    if (depth != CV_32F && depth != CV_64F) throw Error(MF_ERROR_INVALID_ARGUMENT, "cv::Mat points must be CV_32F or CV_64F");
+    const mf_scalar_type st = depth == CV_32F ? MF_SCALAR_FLOAT32 : MF_SCALAR_FLOAT64;
+    const std::size_t es = m.elemSize1();
+    if (m.channels() == 3) {
+        if (m.cols == 1) return mf_points_view{m.data, static_cast<std::size_t>(m.rows), m.step[0], es, st};
+        if (m.rows == 1) return mf_points_view{m.data, static_cast<std::size_t>(m.cols), 3 * es, es, st};
+        if (m.isContinuous()) return mf_points_view{m.data, m.total(), 3 * es, es, st};
+    } else if (m.channels() == 1 && m.cols == 3) {
+        return mf_points_view{m.data, static_cast<std::size_t>(m.rows), m.step[0], es, st};
+    }
+    throw Error(MF_ERROR_INVALID_ARGUMENT, "cv::Mat points must be 3-channel N x 1 / 1 x N, or single-channel N x 3");
+}
+/** A view of triangles in an F x 3 CV_32S matrix (or F x 1 CV_32SC3). */
+inline mf_indices_view indices_view(const cv::Mat& f) {
+    if (f.depth() != CV_32S) throw Error(MF_ERROR_INVALID_ARGUMENT, "cv::Mat triangles must be CV_32S");
+    if (f.channels() == 3 && f.cols == 1) return mf_indices_view{f.data, static_cast<std::size_t>(f.rows), f.step[0], 4, MF_INDEX_INT32};
+    if (f.channels() == 1 && f.cols == 3) return mf_indices_view{f.data, static_cast<std::size_t>(f.rows), f.step[0], 4, MF_INDEX_INT32};
+    throw Error(MF_ERROR_INVALID_ARGUMENT, "cv::Mat triangles must be F x 3 CV_32S or F x 1 CV_32SC3");
+}
+inline Mesh from_cv(const cv::Mat& vertices, const cv::Mat& triangles) { return Mesh(points_view(vertices), indices_view(triangles)); }
+/** The vertices as an N x 1 CV_64FC3 matrix. */
+inline cv::Mat to_cv_vertices(const Mesh& mesh) {
+    cv::Mat m(static_cast<int>(mesh.vertex_count()), 1, CV_64FC3);
+    mesh.get_vertices(mf_points_buffer{m.data, mesh.vertex_count(), m.step[0], sizeof(double), MF_SCALAR_FLOAT64});
+    return m;
+}
+}  // namespace morphface
+#endif
+
+/* -------------------------------------------------------------------- PCL */
+#if defined(PCL_VERSION) && !defined(MORPHFACE_NO_PCL)
+#include <pcl/PolygonMesh.h>
+#include <pcl/conversions.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+namespace morphface {
+/** A view of the xyz of a PCL cloud (PointXYZ, PointNormal, PointXYZRGB, ...) in place. */
+template <typename PointT> mf_points_view points_view(const pcl::PointCloud<PointT>& cloud) {
+    return mf_points_view{cloud.empty() ? nullptr : &cloud.points[0].x, cloud.size(), sizeof(PointT), sizeof(float), MF_SCALAR_FLOAT32};
+}
+/** A writable view of the xyz of a PCL cloud (its size must be the vertex count). */
+template <typename PointT> mf_points_buffer points_buffer(pcl::PointCloud<PointT>& cloud) {
+    return mf_points_buffer{cloud.empty() ? nullptr : &cloud.points[0].x, cloud.size(), sizeof(PointT), sizeof(float), MF_SCALAR_FLOAT32};
+}
+/** A mesh from a cloud and PCL polygons (polygons fan-triangulated), reading the cloud in place. */
+template <typename PointT>
+Mesh from_pcl(const pcl::PointCloud<PointT>& cloud, const std::vector<pcl::Vertices>& polygons) {
+    std::vector<std::uint32_t> tris;
+    for (const auto& p : polygons)
+        for (std::size_t k = 1; k + 1 < p.vertices.size(); ++k) {
+            tris.push_back(p.vertices[0]);
+            tris.push_back(p.vertices[k]);
+            tris.push_back(p.vertices[k + 1]);
+        }
+    return Mesh(points_view(cloud), indices_view(tris.empty() ? nullptr : tris.data(), tris.size() / 3));
+}
+/** A mesh from a pcl::PolygonMesh (its cloud must have x, y, z fields). */
+inline Mesh from_pcl(const pcl::PolygonMesh& pm) {
+    pcl::PointCloud<pcl::PointXYZ> cloud;
+    pcl::fromPCLPointCloud2(pm.cloud, cloud);
+    return from_pcl(cloud, pm.polygons);
+}
+/** The vertices as a PCL cloud. */
+inline void to_pcl(const Mesh& mesh, pcl::PointCloud<pcl::PointXYZ>& cloud) {
+    cloud.resize(mesh.vertex_count());
+    mesh.get_vertices(points_buffer(cloud));
+}
+/** The mesh as a pcl::PolygonMesh (PointXYZ cloud, triangles). */
+inline pcl::PolygonMesh to_pcl(const Mesh& mesh) {
+    pcl::PointCloud<pcl::PointXYZ> cloud;
+    to_pcl(mesh, cloud);
+    pcl::PolygonMesh pm;
+    pcl::toPCLPointCloud2(cloud, pm.cloud);
+    for (const auto& t : mesh.triangles()) {
+        pcl::Vertices v;
+        v.vertices.assign(t.begin(), t.end());
+        pm.polygons.push_back(v);
+    }
+    return pm;
+}
+}  // namespace morphface
+#endif
+
+#endif /* MORPHFACE_HPP */
