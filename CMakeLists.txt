@@ -31,6 +31,8 @@ add_custom_target(morphface_cargo ALL
   COMMAND "${CARGO}" build --locked --lib --profile ${MORPHFACE_CARGO_PROFILE}
           --manifest-path "${CMAKE_CURRENT_SOURCE_DIR}/Cargo.toml"
           --target-dir "${MORPHFACE_CARGO_TARGET_DIR}"
+  # Build-tree executables look the library up by its SONAME.
+  COMMAND "${CMAKE_COMMAND}" -E create_symlink libmorphface.so "${_out}/libmorphface.so.${MORPHFACE_ABI_VERSION}"
   BYPRODUCTS "${MORPHFACE_SHARED}" "${MORPHFACE_STATIC}"
   WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}"
   COMMENT "cargo build morphface (${MORPHFACE_CARGO_PROFILE})"

@@ -13,7 +13,7 @@ endif()
 find_package(MorphFace 0.1 REQUIRED)
 find_package(GTest REQUIRED)
 find_package(CGAL REQUIRED)
-find_package(OpenMesh REQUIRED)  # Debian's package has no version file
+find_package(OpenMesh CONFIG REQUIRED)  # CONFIG: CGAL puts its own FindOpenMesh on the module path; Debian's config has no version file
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV REQUIRED COMPONENTS core)
 # common kdtree search registration keep VTK off the link line.

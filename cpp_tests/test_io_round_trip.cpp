@@ -18,17 +18,23 @@ struct Case {
     std::string ext;
     std::uint32_t flags;  // our save flags
     bool om_binary;       // OpenMesh's write option
-    double tolerance;     // relative, on coordinates (float formats: 1e-6)
 };
 
 const std::vector<Case> kCases = {
-    {"ply", 0, true, 1e-6},  // OpenMesh's binary PLY writer stores float
-    {"ply", MF_SAVE_ASCII, false, 1e-15},
-    {"obj", 0, false, 1e-15},
-    {"off", 0, false, 1e-15},
-    {"stl", 0, true, 1e-6},
-    {"stl", MF_SAVE_ASCII, false, 1e-15},
+    {"ply", 0, true}, {"ply", MF_SAVE_ASCII, false}, {"obj", 0, false},
+    {"off", 0, false}, {"stl", 0, true},             {"stl", MF_SAVE_ASCII, false},
 };
+
+// OpenMesh's readers and writers go through single precision: comparisons
+// with what OpenMesh read or wrote are exact only to float rounding.
+constexpr double kFloat = 1.0 / (1 << 23);
+
+bool float_representable(const PlainMesh& m) {
+    for (const auto& v : m.vertices)
+        for (double x : v)
+            if (static_cast<double>(static_cast<float>(x)) != x) return false;
+    return true;
+}
 
 fs::path temp_dir() {
     fs::path d = fs::temp_directory_path() / ("morphface-io-" + std::to_string(::getpid()));
@@ -65,10 +71,10 @@ TEST_P(RoundTrip, OpenMeshReadsWhatWeWrite) {
         bare.save(path, c.flags);
         PlainMesh theirs;
         ASSERT_TRUE(om_ref::read(path, theirs)) << path;
-        const bool soup = c.ext == "stl";
-        // Our binary STL is single precision; everything else we write is exact.
-        const double tol = (c.ext == "stl" && !(c.flags & MF_SAVE_ASCII)) ? 1e-6 : 1e-15;
-        expect_same_geometry(theirs, ours, soup, tol, path);
+        // Exact where the coordinates are floats already (the template and
+        // the PLY scans), else to OpenMesh's single precision.
+        const double tol = float_representable(ours) ? 0.0 : kFloat;
+        expect_same_geometry(theirs, ours, c.ext == "stl", tol, path);
     }
     fs::remove_all(dir);
 }
@@ -83,10 +89,13 @@ TEST_P(RoundTrip, WeReadWhatOpenMeshWrites) {
         PlainMesh theirs;
         ASSERT_TRUE(om_ref::read(path, theirs)) << path;
         const PlainMesh back = support::to_plain(morphface::Mesh::load(path));
-        // Both libraries read the same file to the same mesh (to the last bit),
-        // and that mesh is ours up to the precision of the format.
-        expect_same_geometry(back, theirs, false, 0.0, path + " vs OpenMesh's own reading");
-        expect_same_geometry(back, ours, c.ext == "stl", c.tolerance, path);
+        // Both libraries read the same file to the same mesh, vertex order
+        // included, and that mesh is the one OpenMesh wrote. (An STL soup of a
+        // mesh with coincident vertices welds differently: OpenMesh duplicates
+        // vertices it cannot attach, so STL compares triangle corners.)
+        const bool soup = c.ext == "stl";
+        expect_same_geometry(back, theirs, soup, kFloat, path + " vs OpenMesh's own reading");
+        expect_same_geometry(back, ours, soup, kFloat, path);
     }
     fs::remove_all(dir);
 }

@@ -5,6 +5,8 @@
 #include <morphface.hpp>
 
 #include <algorithm>
+#include <cmath>
+#include <ostream>
 #include <cstdlib>
 #include <string>
 #include <vector>
@@ -31,6 +33,8 @@ inline std::vector<RealMesh> real_meshes() {
             {"nricp-target", d + "nricp/faceTarget.ply"},
             {"nricp-missing", d + "nricp/faceTargetMissing.ply"}};
 }
+
+inline void PrintTo(const RealMesh& m, std::ostream* os) { *os << m.name; }
 
 inline PlainMesh to_plain(const morphface::Mesh& m) { return PlainMesh{m.vertices(), m.triangles()}; }
 

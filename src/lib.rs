@@ -15,6 +15,9 @@
 //! silently. Coordinates are right-handed; triangles are counter-clockwise
 //! seen from the side their normal points to.
 
+// Index loops read like the formulas they implement (corner k, axis a).
+#![allow(clippy::needless_range_loop)]
+
 pub mod ffi;
 pub mod io;
 pub mod mesh;

@@ -23,7 +23,7 @@ fn ict_template_is_a_clean_open_surface() {
     assert_eq!(geometry::guess_units(&mesh), geometry::UnitGuess::Centimetres);
     let mut copy = mesh.clone();
     let report = repair(&mut copy, &RepairOptions::default()).unwrap();
-    assert!(report.is_clean(), "{report:?}");
+    assert!(report.is_clean(), "{}", serde_json::to_string(&report).unwrap());
 }
 
 #[test]
@@ -41,8 +41,10 @@ fn real_scans_load_with_a_repair_report() {
         match name {
             "flame-demo" => {
                 assert_eq!(before, (47653, 94445));
-                assert_eq!(report.unreferenced_vertices_removed, 62 + 0, "{report:?}");
-                assert_eq!(report.non_manifold_edges, 11, "{report:?}");
+                let json = serde_json::to_string(&report).unwrap();
+                assert_eq!(report.unreferenced_vertices_removed, 62, "{json}");
+                assert_eq!(report.non_manifold_edges, 11, "{json}");
+                assert_eq!(report.duplicate_triangles_removed, 4, "{json}");
             }
             "james" => assert_eq!(before, (6393, 12228)),
             _ => {}
@@ -71,7 +73,16 @@ fn every_writer_round_trips_real_meshes() {
             (Format::Stl, false),
         ] {
             let mut buf = Vec::new();
-            write_mesh_to(&mut buf, mesh, format, WriteOptions { binary, single_precision: false }).unwrap();
+            write_mesh_to(
+                &mut buf,
+                mesh,
+                format,
+                WriteOptions {
+                    binary,
+                    single_precision: false,
+                },
+            )
+            .unwrap();
             let back = read_mesh_from(&buf[..], format).unwrap();
             if format == Format::Stl {
                 // A triangle soup: same triangles, welded vertices, single precision if binary.

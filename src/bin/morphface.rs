@@ -12,7 +12,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "morphface", version, about = "3D morphable face models: meshes, registration, models")]
+#[command(
+    name = "morphface",
+    version,
+    about = "3D morphable face models: meshes, registration, models"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -81,9 +85,23 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Inspect { mesh, json } => inspect(&mesh, json),
         Command::Laplacian { mesh, kind, out } => write_laplacian(&mesh, kind, &out),
-        Command::Convert { input, output, ascii, float32, repair, landmark_indices } => {
-            convert(&input, &output, WriteOptions { binary: !ascii, single_precision: float32 }, repair, landmark_indices.as_deref())
-        }
+        Command::Convert {
+            input,
+            output,
+            ascii,
+            float32,
+            repair,
+            landmark_indices,
+        } => convert(
+            &input,
+            &output,
+            WriteOptions {
+                binary: !ascii,
+                single_precision: float32,
+            },
+            repair,
+            landmark_indices.as_deref(),
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -131,7 +149,11 @@ struct Problems {
 fn inspect(path: &Path, json: bool) -> Result<()> {
     let mesh = load(path)?;
     let edges = Edges::new(&mesh);
-    let non_finite = mesh.positions.iter().filter(|p| !p.iter().all(|x| x.is_finite())).count();
+    let non_finite = mesh
+        .positions
+        .iter()
+        .filter(|p| !p.iter().all(|x| x.is_finite()))
+        .count();
     let finite_mesh = non_finite == 0;
     let mut repaired = mesh.clone();
     let report = repair(&mut repaired, &RepairOptions::default()).map_err(|e| e.to_string())?;
@@ -180,15 +202,24 @@ fn inspect(path: &Path, json: bool) -> Result<()> {
         return Ok(());
     }
     println!("{}", r.file);
-    println!("  vertices {}, triangles {}, edges {}", r.vertices, r.triangles, r.edges);
+    println!(
+        "  vertices {}, triangles {}, edges {}",
+        r.vertices, r.triangles, r.edges
+    );
     if !r.attributes.is_empty() {
         println!("  attributes: {}", r.attributes.join(", "));
     }
     if let Some([lo, hi]) = r.bounding_box {
-        println!("  bounding box [{:.6}, {:.6}, {:.6}] .. [{:.6}, {:.6}, {:.6}]", lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]);
+        println!(
+            "  bounding box [{:.6}, {:.6}, {:.6}] .. [{:.6}, {:.6}, {:.6}]",
+            lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]
+        );
     }
     println!("  units (guess from size): {:?}", r.units_guess);
-    println!("  mean edge length {:.6}, surface area {:.6}", r.mean_edge_length, r.surface_area);
+    println!(
+        "  mean edge length {:.6}, surface area {:.6}",
+        r.mean_edge_length, r.surface_area
+    );
     println!(
         "  boundary: {} edges in {} loops {:?}",
         r.boundary_edges,
@@ -237,9 +268,20 @@ fn write_laplacian(mesh_path: &Path, kind: Kind, out: &Path) -> Result<()> {
     };
     let l = laplacian(&mesh, kind).map_err(|e| format!("{}: {e}", mesh_path.display()))?;
     io::write_atomically(out, |w| {
-        let e = |r: std::io::Result<()>| r.map_err(|source| io::IoError::Os { path: out.to_path_buf(), source });
+        let e = |r: std::io::Result<()>| {
+            r.map_err(|source| io::IoError::Os {
+                path: out.to_path_buf(),
+                source,
+            })
+        };
         e(writeln!(w, "%%MatrixMarket matrix coordinate real general"))?;
-        e(writeln!(w, "% {:?} Laplacian of {} (morphface {})", kind, mesh_path.display(), env!("CARGO_PKG_VERSION")))?;
+        e(writeln!(
+            w,
+            "% {:?} Laplacian of {} (morphface {})",
+            kind,
+            mesh_path.display(),
+            env!("CARGO_PKG_VERSION")
+        ))?;
         e(writeln!(w, "{} {} {}", l.rows(), l.cols(), l.nnz()))?;
         for (v, (i, j)) in l.iter() {
             e(writeln!(w, "{} {} {}", i + 1, j + 1, v))?;
@@ -247,11 +289,23 @@ fn write_laplacian(mesh_path: &Path, kind: Kind, out: &Path) -> Result<()> {
         Ok(())
     })
     .map_err(|e| e.to_string())?;
-    eprintln!("wrote {} ({}x{}, {} entries)", out.display(), l.rows(), l.cols(), l.nnz());
+    eprintln!(
+        "wrote {} ({}x{}, {} entries)",
+        out.display(),
+        l.rows(),
+        l.cols(),
+        l.nnz()
+    );
     Ok(())
 }
 
-fn convert(input: &Path, output: &Path, options: WriteOptions, do_repair: bool, landmark_indices: Option<&Path>) -> Result<()> {
+fn convert(
+    input: &Path,
+    output: &Path,
+    options: WriteOptions,
+    do_repair: bool,
+    landmark_indices: Option<&Path>,
+) -> Result<()> {
     let is_npz = input.extension().is_some_and(|e| e.eq_ignore_ascii_case("npz"));
     let (mut mesh, landmarks) = if is_npz {
         let (m, l) = io::npz::read_ict_template(input).map_err(|e| e.to_string())?;
@@ -277,7 +331,10 @@ fn convert(input: &Path, output: &Path, options: WriteOptions, do_repair: bool, 
             }
             io::write_atomically(path, |w| {
                 for v in &l {
-                    writeln!(w, "{v}").map_err(|source| io::IoError::Os { path: path.to_path_buf(), source })?;
+                    writeln!(w, "{v}").map_err(|source| io::IoError::Os {
+                        path: path.to_path_buf(),
+                        source,
+                    })?;
                 }
                 Ok(())
             })

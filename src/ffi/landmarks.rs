@@ -14,7 +14,12 @@ use std::ffi::c_char;
 /// # Safety
 /// `path` NUL-terminated; `xyz` NULL or writable for `3 * capacity` doubles.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_landmarks_load(path: *const c_char, xyz: *mut f64, capacity: usize, count: *mut usize) -> mf_status {
+pub unsafe extern "C" fn mf_landmarks_load(
+    path: *const c_char,
+    xyz: *mut f64,
+    capacity: usize,
+    count: *mut usize,
+) -> mf_status {
     boundary(|| {
         let count = out_ptr(count, "count")?;
         let path = unsafe { c_path(path, "path") }?;
@@ -24,7 +29,10 @@ pub unsafe extern "C" fn mf_landmarks_load(path: *const c_char, xyz: *mut f64, c
             return Ok(());
         }
         if capacity < l.points.len() {
-            return Err(FfiError::new(MF_ERROR_BUFFER_TOO_SMALL, format!("room for {capacity} landmarks, the file has {}", l.points.len())));
+            return Err(FfiError::new(
+                MF_ERROR_BUFFER_TOO_SMALL,
+                format!("room for {capacity} landmarks, the file has {}", l.points.len()),
+            ));
         }
         for (i, p) in l.points.iter().enumerate() {
             for a in 0..3 {

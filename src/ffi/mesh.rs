@@ -2,14 +2,17 @@
 //! repair, geometry, topology and Laplacians.
 
 use super::status::{FfiError, MF_ERROR_BUFFER_TOO_SMALL, MF_ERROR_INVALID_MESH, boundary, mf_status};
-use super::views::{mf_indices_buffer, mf_indices_view, mf_points_buffer, mf_points_view, read_points, read_triangles, write_points, write_triangles};
+use super::views::{
+    mf_indices_buffer, mf_indices_view, mf_points_buffer, mf_points_view, read_points, read_triangles, write_points,
+    write_triangles,
+};
 use super::{c_path, out_ptr, reference, reference_mut};
 use crate::io::{WriteOptions, read_mesh, write_mesh};
+use crate::mesh::TriMesh;
 use crate::mesh::geometry::{self, NormalWeighting};
 use crate::mesh::laplacian::{LaplacianKind, MassKind, laplacian, mass_diagonal};
 use crate::mesh::repair::{RepairOptions, RepairReport, repair};
 use crate::mesh::topology::{self, Edges};
-use crate::mesh::TriMesh;
 use std::ffi::c_char;
 
 /// A triangle mesh owned by the library. Create it with `mf_mesh_create`,
@@ -167,7 +170,11 @@ fn new_handle(out: *mut *mut mf_mesh, mesh: TriMesh) -> Result<(), FfiError> {
 /// # Safety
 /// The views must describe readable memory as documented in `mf_points_view`.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_mesh_create(vertices: mf_points_view, triangles: mf_indices_view, out: *mut *mut mf_mesh) -> mf_status {
+pub unsafe extern "C" fn mf_mesh_create(
+    vertices: mf_points_view,
+    triangles: mf_indices_view,
+    out: *mut *mut mf_mesh,
+) -> mf_status {
     boundary(|| {
         out_ptr(out, "out")?;
         let positions = unsafe { read_points(&vertices, "vertices") }?;
@@ -233,7 +240,10 @@ pub unsafe extern "C" fn mf_mesh_save(mesh: *const mf_mesh, path: *const c_char,
         if flags & !(MF_SAVE_ASCII | MF_SAVE_FLOAT32) != 0 {
             return Err(FfiError::invalid(format!("unknown save flags 0x{flags:x}")));
         }
-        let options = WriteOptions { binary: flags & MF_SAVE_ASCII == 0, single_precision: flags & MF_SAVE_FLOAT32 != 0 };
+        let options = WriteOptions {
+            binary: flags & MF_SAVE_ASCII == 0,
+            single_precision: flags & MF_SAVE_FLOAT32 != 0,
+        };
         Ok(write_mesh(&path, &m.mesh, options)?)
     })
 }
@@ -243,7 +253,11 @@ pub unsafe extern "C" fn mf_mesh_save(mesh: *const mf_mesh, path: *const c_char,
 /// # Safety
 /// `mesh` a valid handle; outputs NULL or writable.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_mesh_counts(mesh: *const mf_mesh, vertices: *mut usize, triangles: *mut usize) -> mf_status {
+pub unsafe extern "C" fn mf_mesh_counts(
+    mesh: *const mf_mesh,
+    vertices: *mut usize,
+    triangles: *mut usize,
+) -> mf_status {
     boundary(|| {
         let m = unsafe { reference(mesh, "mesh") }?;
         unsafe {
@@ -282,10 +296,21 @@ pub unsafe extern "C" fn mf_mesh_set_vertices(mesh: *mut mf_mesh, vertices: mf_p
         let m = unsafe { reference_mut(mesh, "mesh") }?;
         let p = unsafe { read_points(&vertices, "vertices") }?;
         if p.len() != m.mesh.vertex_count() {
-            return Err(FfiError::invalid(format!("vertices.count is {}, the mesh has {} vertices", p.len(), m.mesh.vertex_count())));
+            return Err(FfiError::invalid(format!(
+                "vertices.count is {}, the mesh has {} vertices",
+                p.len(),
+                m.mesh.vertex_count()
+            )));
         }
-        if let Some((v, a)) = p.iter().enumerate().find_map(|(i, q)| (0..3).find(|&a| !q[a].is_finite()).map(|a| (i, a))) {
-            return Err(FfiError::new(MF_ERROR_INVALID_MESH, format!("vertex {v} has a non-finite coordinate on axis {a}")));
+        if let Some((v, a)) = p
+            .iter()
+            .enumerate()
+            .find_map(|(i, q)| (0..3).find(|&a| !q[a].is_finite()).map(|a| (i, a)))
+        {
+            return Err(FfiError::new(
+                MF_ERROR_INVALID_MESH,
+                format!("vertex {v} has a non-finite coordinate on axis {a}"),
+            ));
         }
         m.mesh.positions = p;
         Ok(())
@@ -346,7 +371,11 @@ pub unsafe extern "C" fn mf_repair_options_default(options: *mut mf_repair_optio
 /// `mesh` a valid handle; `options` NULL or initialised; `report` NULL or
 /// with `struct_size` set.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_mesh_repair(mesh: *mut mf_mesh, options: *const mf_repair_options, report: *mut mf_repair_report) -> mf_status {
+pub unsafe extern "C" fn mf_mesh_repair(
+    mesh: *mut mf_mesh,
+    options: *const mf_repair_options,
+    report: *mut mf_repair_report,
+) -> mf_status {
     boundary(|| {
         let m = unsafe { reference_mut(mesh, "mesh") }?;
         let opts = if options.is_null() {
@@ -402,7 +431,11 @@ pub unsafe extern "C" fn mf_mesh_repair(mesh: *mut mf_mesh, options: *const mf_r
 /// # Safety
 /// `mesh` a valid handle; `out` as documented in `mf_points_buffer`.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_mesh_vertex_normals(mesh: *const mf_mesh, weighting: mf_normal_weighting, out: mf_points_buffer) -> mf_status {
+pub unsafe extern "C" fn mf_mesh_vertex_normals(
+    mesh: *const mf_mesh,
+    weighting: mf_normal_weighting,
+    out: mf_points_buffer,
+) -> mf_status {
     boundary(|| {
         let m = &unsafe { reference(mesh, "mesh") }?.mesh;
         let w = normal_weighting(weighting)?;
@@ -430,10 +463,16 @@ pub unsafe extern "C" fn mf_mesh_face_normals(mesh: *const mf_mesh, out: mf_poin
 /// Writes `values` (exactly `count` of them) to a caller array.
 fn write_doubles(out: *mut f64, count: usize, values: &[f64], what: &str) -> Result<(), FfiError> {
     if count < values.len() {
-        return Err(FfiError::new(MF_ERROR_BUFFER_TOO_SMALL, format!("{what}: room for {count} values, {} needed", values.len())));
+        return Err(FfiError::new(
+            MF_ERROR_BUFFER_TOO_SMALL,
+            format!("{what}: room for {count} values, {} needed", values.len()),
+        ));
     }
     if count != values.len() {
-        return Err(FfiError::invalid(format!("{what}: count is {count}, {} values are written", values.len())));
+        return Err(FfiError::invalid(format!(
+            "{what}: count is {count}, {} values are written",
+            values.len()
+        )));
     }
     if values.is_empty() {
         return Ok(());
@@ -463,7 +502,12 @@ pub unsafe extern "C" fn mf_mesh_face_areas(mesh: *const mf_mesh, out: *mut f64,
 /// # Safety
 /// `mesh` a valid handle; `out` writable for `count` doubles.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_mesh_vertex_areas(mesh: *const mf_mesh, kind: mf_area_kind, out: *mut f64, count: usize) -> mf_status {
+pub unsafe extern "C" fn mf_mesh_vertex_areas(
+    mesh: *const mf_mesh,
+    kind: mf_area_kind,
+    out: *mut f64,
+    count: usize,
+) -> mf_status {
     boundary(|| {
         let m = &unsafe { reference(mesh, "mesh") }?.mesh;
         let kind = match kind {
@@ -539,7 +583,12 @@ pub unsafe extern "C" fn mf_mesh_topology(mesh: *const mf_mesh, out: *mut mf_top
 /// # Safety
 /// `mesh` a valid handle; `labels` writable for `count` values.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_mesh_components(mesh: *const mf_mesh, labels: *mut u32, count: usize, component_count: *mut usize) -> mf_status {
+pub unsafe extern "C" fn mf_mesh_components(
+    mesh: *const mf_mesh,
+    labels: *mut u32,
+    count: usize,
+    component_count: *mut usize,
+) -> mf_status {
     boundary(|| {
         let m = &unsafe { reference(mesh, "mesh") }?.mesh;
         m.validate_indices()?;
@@ -554,7 +603,10 @@ pub unsafe extern "C" fn mf_mesh_components(mesh: *const mf_mesh, labels: *mut u
 
 fn copy_out<T: Copy>(out: *mut T, count: usize, values: &[T], what: &str) -> Result<(), FfiError> {
     if count < values.len() {
-        return Err(FfiError::new(MF_ERROR_BUFFER_TOO_SMALL, format!("{what}: room for {count} values, {} needed", values.len())));
+        return Err(FfiError::new(
+            MF_ERROR_BUFFER_TOO_SMALL,
+            format!("{what}: room for {count} values, {} needed", values.len()),
+        ));
     }
     if values.is_empty() {
         return Ok(());
@@ -647,7 +699,12 @@ pub unsafe extern "C" fn mf_mesh_laplacian(
             return Ok(());
         }
         let cols: Vec<u32> = l.indices().iter().map(|&c| c as u32).collect();
-        copy_out(row_offsets, row_offsets_capacity, l.indptr().raw_storage(), "row_offsets")?;
+        copy_out(
+            row_offsets,
+            row_offsets_capacity,
+            l.indptr().raw_storage(),
+            "row_offsets",
+        )?;
         copy_out(columns, nnz_capacity, &cols, "columns")?;
         copy_out(values, nnz_capacity, l.data(), "values")
     })

@@ -47,7 +47,10 @@ pub(crate) struct FfiError {
 
 impl FfiError {
     pub fn new(status: mf_status, message: impl Into<String>) -> Self {
-        FfiError { status, message: message.into() }
+        FfiError {
+            status,
+            message: message.into(),
+        }
     }
 
     pub fn invalid(message: impl Into<String>) -> Self {
@@ -150,7 +153,9 @@ mod tests {
     use std::ffi::CStr;
 
     fn last() -> String {
-        unsafe { CStr::from_ptr(mf_last_error_message()) }.to_string_lossy().into_owned()
+        unsafe { CStr::from_ptr(mf_last_error_message()) }
+            .to_string_lossy()
+            .into_owned()
     }
 
     #[test]

@@ -97,9 +97,20 @@ struct Layout {
 
 impl Layout {
     /// Checks strides, overflow and overlap. `what` names the view in errors.
-    fn new(what: &str, data_null: bool, count: usize, item_stride: usize, element_stride: usize, size: usize) -> Result<Layout, FfiError> {
+    fn new(
+        what: &str,
+        data_null: bool,
+        count: usize,
+        item_stride: usize,
+        element_stride: usize,
+        size: usize,
+    ) -> Result<Layout, FfiError> {
         if count == 0 {
-            return Ok(Layout { count, item_stride, element_stride });
+            return Ok(Layout {
+                count,
+                item_stride,
+                element_stride,
+            });
         }
         if data_null {
             return Err(FfiError::null(&format!("{what}.data")));
@@ -115,7 +126,11 @@ impl Layout {
             .and_then(|a| element_stride.checked_mul(2).and_then(|b| a.checked_add(b)))
             .and_then(|a| a.checked_add(size))
             .filter(|&a| a <= isize::MAX as usize)
-            .ok_or_else(|| FfiError::invalid(format!("{what}: count {count} with stride {item_stride} overflows the address space")))?;
+            .ok_or_else(|| {
+                FfiError::invalid(format!(
+                    "{what}: count {count} with stride {item_stride} overflows the address space"
+                ))
+            })?;
         // Interleaved: the 3 elements fit within one item stride; planar: each
         // of the 3 planes holds all items before the next one starts.
         let interleaved = element_stride >= size && item_stride >= 2 * element_stride + size;
@@ -125,7 +140,11 @@ impl Layout {
                 "{what}: strides {item_stride}/{element_stride} make elements of {size} bytes overlap"
             )));
         }
-        Ok(Layout { count, item_stride, element_stride })
+        Ok(Layout {
+            count,
+            item_stride,
+            element_stride,
+        })
     }
 
     #[inline]
@@ -138,14 +157,18 @@ fn scalar_size(t: mf_scalar_type, what: &str) -> Result<usize, FfiError> {
     match t {
         MF_SCALAR_FLOAT32 => Ok(4),
         MF_SCALAR_FLOAT64 => Ok(8),
-        other => Err(FfiError::invalid(format!("{what}.scalar_type {other} is neither MF_SCALAR_FLOAT32 nor MF_SCALAR_FLOAT64"))),
+        other => Err(FfiError::invalid(format!(
+            "{what}.scalar_type {other} is neither MF_SCALAR_FLOAT32 nor MF_SCALAR_FLOAT64"
+        ))),
     }
 }
 
 fn index_size(t: mf_index_type, what: &str) -> Result<usize, FfiError> {
     match t {
         MF_INDEX_UINT32 | MF_INDEX_INT32 => Ok(4),
-        other => Err(FfiError::invalid(format!("{what}.index_type {other} is neither MF_INDEX_UINT32 nor MF_INDEX_INT32"))),
+        other => Err(FfiError::invalid(format!(
+            "{what}.index_type {other} is neither MF_INDEX_UINT32 nor MF_INDEX_INT32"
+        ))),
     }
 }
 
@@ -155,7 +178,14 @@ fn index_size(t: mf_index_type, what: &str) -> Result<usize, FfiError> {
 /// The view must describe readable memory as documented.
 pub(crate) unsafe fn read_points(view: &mf_points_view, what: &str) -> Result<Vec<Point3<f64>>, FfiError> {
     let size = scalar_size(view.scalar_type, what)?;
-    let layout = Layout::new(what, view.data.is_null(), view.count, view.point_stride, view.coord_stride, size)?;
+    let layout = Layout::new(
+        what,
+        view.data.is_null(),
+        view.count,
+        view.point_stride,
+        view.coord_stride,
+        size,
+    )?;
     let base = view.data as *const u8;
     let mut out = Vec::with_capacity(layout.count);
     for i in 0..layout.count {
@@ -164,7 +194,11 @@ pub(crate) unsafe fn read_points(view: &mf_points_view, what: &str) -> Result<Ve
             // SAFETY: the caller guarantees the documented layout; Layout checked overflow.
             let at = unsafe { base.add(layout.offset(i, c)) };
             *x = unsafe {
-                if size == 4 { (at as *const f32).read_unaligned() as f64 } else { (at as *const f64).read_unaligned() }
+                if size == 4 {
+                    (at as *const f32).read_unaligned() as f64
+                } else {
+                    (at as *const f64).read_unaligned()
+                }
             };
         }
         out.push(Point3::from(p));
@@ -184,11 +218,26 @@ pub(crate) unsafe fn write_points<'a>(
     let size = scalar_size(buffer.scalar_type, what)?;
     if buffer.count != points.len() {
         return Err(FfiError::new(
-            if buffer.count < points.len() { super::status::MF_ERROR_BUFFER_TOO_SMALL } else { super::status::MF_ERROR_INVALID_ARGUMENT },
-            format!("{what}.count is {}, but there are {} points to write", buffer.count, points.len()),
+            if buffer.count < points.len() {
+                super::status::MF_ERROR_BUFFER_TOO_SMALL
+            } else {
+                super::status::MF_ERROR_INVALID_ARGUMENT
+            },
+            format!(
+                "{what}.count is {}, but there are {} points to write",
+                buffer.count,
+                points.len()
+            ),
         ));
     }
-    let layout = Layout::new(what, buffer.data.is_null(), buffer.count, buffer.point_stride, buffer.coord_stride, size)?;
+    let layout = Layout::new(
+        what,
+        buffer.data.is_null(),
+        buffer.count,
+        buffer.point_stride,
+        buffer.coord_stride,
+        size,
+    )?;
     let base = buffer.data as *mut u8;
     for (i, p) in points.enumerate() {
         for (c, &x) in p.iter().enumerate() {
@@ -212,7 +261,14 @@ pub(crate) unsafe fn write_points<'a>(
 /// The view must describe readable memory as documented.
 pub(crate) unsafe fn read_triangles(view: &mf_indices_view, what: &str) -> Result<Vec<[u32; 3]>, FfiError> {
     let size = index_size(view.index_type, what)?;
-    let layout = Layout::new(what, view.data.is_null(), view.count, view.triangle_stride, view.index_stride, size)?;
+    let layout = Layout::new(
+        what,
+        view.data.is_null(),
+        view.count,
+        view.triangle_stride,
+        view.index_stride,
+        size,
+    )?;
     let base = view.data as *const u8;
     let mut out = Vec::with_capacity(layout.count);
     for t in 0..layout.count {
@@ -237,18 +293,39 @@ pub(crate) unsafe fn read_triangles(view: &mf_indices_view, what: &str) -> Resul
 ///
 /// # Safety
 /// The buffer must describe writable memory as documented.
-pub(crate) unsafe fn write_triangles(buffer: &mf_indices_buffer, triangles: &[[u32; 3]], what: &str) -> Result<(), FfiError> {
+pub(crate) unsafe fn write_triangles(
+    buffer: &mf_indices_buffer,
+    triangles: &[[u32; 3]],
+    what: &str,
+) -> Result<(), FfiError> {
     let size = index_size(buffer.index_type, what)?;
     if buffer.count != triangles.len() {
         return Err(FfiError::new(
-            if buffer.count < triangles.len() { super::status::MF_ERROR_BUFFER_TOO_SMALL } else { super::status::MF_ERROR_INVALID_ARGUMENT },
-            format!("{what}.count is {}, but there are {} triangles to write", buffer.count, triangles.len()),
+            if buffer.count < triangles.len() {
+                super::status::MF_ERROR_BUFFER_TOO_SMALL
+            } else {
+                super::status::MF_ERROR_INVALID_ARGUMENT
+            },
+            format!(
+                "{what}.count is {}, but there are {} triangles to write",
+                buffer.count,
+                triangles.len()
+            ),
         ));
     }
     if buffer.index_type == MF_INDEX_INT32 && triangles.iter().flatten().any(|&i| i > i32::MAX as u32) {
-        return Err(FfiError::invalid(format!("{what}: an index exceeds INT32_MAX; use MF_INDEX_UINT32")));
+        return Err(FfiError::invalid(format!(
+            "{what}: an index exceeds INT32_MAX; use MF_INDEX_UINT32"
+        )));
     }
-    let layout = Layout::new(what, buffer.data.is_null(), buffer.count, buffer.triangle_stride, buffer.index_stride, size)?;
+    let layout = Layout::new(
+        what,
+        buffer.data.is_null(),
+        buffer.count,
+        buffer.triangle_stride,
+        buffer.index_stride,
+        size,
+    )?;
     let base = buffer.data as *mut u8;
     for (t, tri) in triangles.iter().enumerate() {
         for (k, &v) in tri.iter().enumerate() {
@@ -267,32 +344,71 @@ mod tests {
     fn pcl_like_stride_and_column_major() {
         // PointXYZ: x y z padding, floats.
         let cloud: Vec<[f32; 4]> = vec![[1.0, 2.0, 3.0, 0.0], [4.0, 5.0, 6.0, 0.0]];
-        let v = mf_points_view { data: cloud.as_ptr() as *const c_void, count: 2, point_stride: 16, coord_stride: 4, scalar_type: MF_SCALAR_FLOAT32 };
+        let v = mf_points_view {
+            data: cloud.as_ptr() as *const c_void,
+            count: 2,
+            point_stride: 16,
+            coord_stride: 4,
+            scalar_type: MF_SCALAR_FLOAT32,
+        };
         let p = unsafe { read_points(&v, "v") }.unwrap();
         assert_eq!(p[1], Point3::new(4.0, 5.0, 6.0));
         // Column-major 2 x 3 doubles: x0 x1 y0 y1 z0 z1.
         let cm = [1.0f64, 4.0, 2.0, 5.0, 3.0, 6.0];
-        let v = mf_points_view { data: cm.as_ptr() as *const c_void, count: 2, point_stride: 8, coord_stride: 16, scalar_type: MF_SCALAR_FLOAT64 };
+        let v = mf_points_view {
+            data: cm.as_ptr() as *const c_void,
+            count: 2,
+            point_stride: 8,
+            coord_stride: 16,
+            scalar_type: MF_SCALAR_FLOAT64,
+        };
         assert_eq!(unsafe { read_points(&v, "v") }.unwrap(), p);
     }
 
     #[test]
     fn bad_layouts_are_rejected() {
         let data = [0.0f64; 9];
-        let base = mf_points_view { data: data.as_ptr() as *const c_void, count: 3, point_stride: 24, coord_stride: 8, scalar_type: MF_SCALAR_FLOAT64 };
+        let base = mf_points_view {
+            data: data.as_ptr() as *const c_void,
+            count: 3,
+            point_stride: 24,
+            coord_stride: 8,
+            scalar_type: MF_SCALAR_FLOAT64,
+        };
         let cases = [
-            mf_points_view { point_stride: 0, ..base },
-            mf_points_view { coord_stride: 0, ..base },
-            mf_points_view { point_stride: 16, ..base },
+            mf_points_view {
+                point_stride: 0,
+                ..base
+            },
+            mf_points_view {
+                coord_stride: 0,
+                ..base
+            },
+            mf_points_view {
+                point_stride: 16,
+                ..base
+            },
             mf_points_view { scalar_type: 7, ..base },
-            mf_points_view { data: std::ptr::null(), ..base },
-            mf_points_view { count: usize::MAX, ..base },
+            mf_points_view {
+                data: std::ptr::null(),
+                ..base
+            },
+            mf_points_view {
+                count: usize::MAX,
+                ..base
+            },
         ];
         for v in cases {
             assert!(unsafe { read_points(&v, "v") }.is_err(), "{v:?}");
         }
         let idx = [0i32, 1, -2];
-        let t = mf_indices_view { data: idx.as_ptr() as *const c_void, count: 1, triangle_stride: 12, index_stride: 4, index_type: MF_INDEX_INT32 };
+        let t = mf_indices_view {
+            data: idx.as_ptr() as *const c_void,
+            count: 1,
+            triangle_stride: 12,
+            index_stride: 4,
+            index_type: MF_INDEX_INT32,
+        };
         let err = unsafe { read_triangles(&t, "t") }.unwrap_err();
         assert!(err.message.contains("negative vertex index -2"));
     }

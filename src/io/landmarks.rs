@@ -30,9 +30,7 @@ impl Landmarks {
     }
 
     pub fn present_count(&self) -> usize {
-        (0..self.points.len())
-            .filter(|&i| self.is_present(i))
-            .count()
+        (0..self.points.len()).filter(|&i| self.is_present(i)).count()
     }
 }
 
@@ -68,21 +66,14 @@ pub fn read_landmarks(path: impl AsRef<Path>) -> Result<Landmarks, IoError> {
         path: path.to_path_buf(),
         source,
     })?;
-    read_landmarks_from(
-        std::io::BufReader::new(file),
-        LandmarkFormat::from_path(path),
-    )
-    .map_err(|e| IoError::InFile {
+    read_landmarks_from(std::io::BufReader::new(file), LandmarkFormat::from_path(path)).map_err(|e| IoError::InFile {
         path: path.to_path_buf(),
         source: Box::new(e),
     })
 }
 
 /// Reads landmarks of the given format from a stream.
-pub fn read_landmarks_from(
-    reader: impl BufRead,
-    format: LandmarkFormat,
-) -> Result<Landmarks, IoError> {
+pub fn read_landmarks_from(reader: impl BufRead, format: LandmarkFormat) -> Result<Landmarks, IoError> {
     let landmarks = match format {
         LandmarkFormat::Text => read_columns(reader, "landmark text", false)?,
         LandmarkFormat::Bu3dfe => read_columns(reader, "BND", true)?,
@@ -90,28 +81,17 @@ pub fn read_landmarks_from(
         LandmarkFormat::Bosphorus => read_lm3(reader)?,
     };
     if landmarks.points.is_empty() {
-        return Err(IoError::malformed(
-            "landmark",
-            "file",
-            "no landmark points found",
-        ));
+        return Err(IoError::malformed("landmark", "file", "no landmark points found"));
     }
     Ok(landmarks)
 }
 
-fn read_columns(
-    reader: impl BufRead,
-    format: &'static str,
-    allow_index: bool,
-) -> Result<Landmarks, IoError> {
+fn read_columns(reader: impl BufRead, format: &'static str, allow_index: bool) -> Result<Landmarks, IoError> {
     let mut lines = LineReader::new(reader);
     let mut points = Vec::new();
     while let Some((n, line)) = lines.next_line()? {
         let body = line.split('#').next().unwrap_or("");
-        let words: Vec<&str> = body
-            .split([' ', '\t', ',', ';'])
-            .filter(|w| !w.is_empty())
-            .collect();
+        let words: Vec<&str> = body.split([' ', '\t', ',', ';']).filter(|w| !w.is_empty()).collect();
         let xyz = match words.len() {
             0 => continue,
             3 => &words[..],
@@ -163,8 +143,7 @@ fn read_pp(mut reader: impl BufRead) -> Result<Landmarks, IoError> {
             p = Point3::new(f64::NAN, f64::NAN, f64::NAN);
         }
         out.points.push(p);
-        out.labels
-            .push(node.attribute("name").unwrap_or("").to_string());
+        out.labels.push(node.attribute("name").unwrap_or("").to_string());
     }
     Ok(out)
 }
@@ -205,10 +184,7 @@ fn read_lm3(reader: impl BufRead) -> Result<Landmarks, IoError> {
         }
     }
     if let Some(name) = label {
-        return Err(IoError::truncated(
-            "LM3",
-            format!("label '{name}' has no coordinates"),
-        ));
+        return Err(IoError::truncated("LM3", format!("label '{name}' has no coordinates")));
     }
     Ok(out)
 }
@@ -254,11 +230,7 @@ mod tests {
 
     #[test]
     fn text_with_missing_points() {
-        let l = read_landmarks_from(
-            "1 2 3\n\n# c\nnan nan nan\n4,5,6\n".as_bytes(),
-            LandmarkFormat::Text,
-        )
-        .unwrap();
+        let l = read_landmarks_from("1 2 3\n\n# c\nnan nan nan\n4,5,6\n".as_bytes(), LandmarkFormat::Text).unwrap();
         assert_eq!(l.points.len(), 3);
         assert!(!l.is_present(1));
         assert_eq!(l.present_count(), 2);
@@ -278,7 +250,8 @@ mod tests {
 
     #[test]
     fn bosphorus_lm3() {
-        let text = "# 3D landmark coordinates\n2 landmarks:\nOuter left eyebrow\n-48.9 33.2 -40.4\nNose tip\n0.1 -2.5 10\n";
+        let text =
+            "# 3D landmark coordinates\n2 landmarks:\nOuter left eyebrow\n-48.9 33.2 -40.4\nNose tip\n0.1 -2.5 10\n";
         let l = read_landmarks_from(text.as_bytes(), LandmarkFormat::Bosphorus).unwrap();
         assert_eq!(l.labels[1], "Nose tip");
         assert_eq!(l.points[1], Point3::new(0.1, -2.5, 10.0));
@@ -288,11 +261,7 @@ mod tests {
 
     #[test]
     fn bu3dfe_bnd_with_or_without_index() {
-        let l = read_landmarks_from(
-            "1 10.0 20.0 30.0\n2 11 21 31\n".as_bytes(),
-            LandmarkFormat::Bu3dfe,
-        )
-        .unwrap();
+        let l = read_landmarks_from("1 10.0 20.0 30.0\n2 11 21 31\n".as_bytes(), LandmarkFormat::Bu3dfe).unwrap();
         assert_eq!(l.points[1], Point3::new(11.0, 21.0, 31.0));
         let l = read_landmarks_from("10 20 30\n".as_bytes(), LandmarkFormat::Bu3dfe).unwrap();
         assert_eq!(l.points[0], Point3::new(10.0, 20.0, 30.0));

@@ -72,10 +72,7 @@ impl Format {
 #[derive(Debug, thiserror::Error)]
 pub enum IoError {
     #[error("{path}: {source}")]
-    Os {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Os { path: PathBuf, source: std::io::Error },
     #[error("{format} data is malformed at {at}: {message}")]
     Malformed {
         format: &'static str,
@@ -83,10 +80,7 @@ pub enum IoError {
         message: String,
     },
     #[error("{format} data ends early ({context})")]
-    Truncated {
-        format: &'static str,
-        context: String,
-    },
+    Truncated { format: &'static str, context: String },
     #[error("{0}")]
     Unsupported(String),
     #[error("the file's content is not a valid mesh: {0}")]
@@ -114,11 +108,7 @@ impl IoError {
         }
     }
 
-    pub(crate) fn malformed(
-        format: &'static str,
-        at: impl Into<String>,
-        message: impl Into<String>,
-    ) -> Self {
+    pub(crate) fn malformed(format: &'static str, at: impl Into<String>, message: impl Into<String>) -> Self {
         IoError::Malformed {
             format,
             at: at.into(),
@@ -200,15 +190,10 @@ pub fn read_mesh_from(reader: impl BufRead, format: Format) -> Result<TriMesh, I
 
 /// Writes a mesh, choosing the format from the file extension; atomic (see
 /// the module documentation).
-pub fn write_mesh(
-    path: impl AsRef<Path>,
-    mesh: &TriMesh,
-    options: WriteOptions,
-) -> Result<(), IoError> {
+pub fn write_mesh(path: impl AsRef<Path>, mesh: &TriMesh, options: WriteOptions) -> Result<(), IoError> {
     let path = path.as_ref();
     let format = format_of(path)?;
-    mesh.validate_indices()
-        .map_err(|e| IoError::from(e).in_file(path))?;
+    mesh.validate_indices().map_err(|e| IoError::from(e).in_file(path))?;
     write_atomically(path, |w| write_mesh_to(w, mesh, format, options)).map_err(|e| e.in_file(path))
 }
 
@@ -233,10 +218,7 @@ pub fn write_mesh_to(
 /// Runs `body` on a buffered temporary file next to `path` and renames it
 /// over `path` only if everything, including the final flush and sync,
 /// succeeded. On failure the temporary file is removed.
-pub fn write_atomically(
-    path: &Path,
-    body: impl FnOnce(&mut dyn Write) -> Result<(), IoError>,
-) -> Result<(), IoError> {
+pub fn write_atomically(path: &Path, body: impl FnOnce(&mut dyn Write) -> Result<(), IoError>) -> Result<(), IoError> {
     let os = |source| IoError::Os {
         path: path.to_path_buf(),
         source,
@@ -248,11 +230,7 @@ pub fn write_atomically(
     let name = path
         .file_name()
         .ok_or_else(|| IoError::Unsupported(format!("{} is not a file path", path.display())))?;
-    let tmp = dir.join(format!(
-        ".{}.{}.tmp",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
+    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
     let result = (|| {
         let file = File::create(&tmp).map_err(os)?;
         let mut w = BufWriter::with_capacity(1 << 20, file);

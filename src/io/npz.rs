@@ -27,42 +27,24 @@ pub fn read_array(path: &Path, name: &str) -> Result<Array, IoError> {
         source,
     };
     let mut archive = NpzArchive::open(path).map_err(os)?;
-    let npy = archive.by_name(name).map_err(os)?.ok_or_else(|| {
-        IoError::malformed(
-            "NPZ",
-            path.display().to_string(),
-            format!("no array named '{name}'"),
-        )
-    })?;
+    let npy = archive
+        .by_name(name)
+        .map_err(os)?
+        .ok_or_else(|| IoError::malformed("NPZ", path.display().to_string(), format!("no array named '{name}'")))?;
     let shape = npy.shape().to_vec();
     let dtype = npy.dtype();
     let descr = dtype.descr();
     let data: Vec<f64> = match descr.trim_matches('\'').trim_start_matches(['<', '>', '|', '=']) {
-        "f4" => npy
-            .into_vec::<f32>()
-            .map_err(os)?
-            .into_iter()
-            .map(f64::from)
-            .collect(),
+        "f4" => npy.into_vec::<f32>().map_err(os)?.into_iter().map(f64::from).collect(),
         "f8" => npy.into_vec::<f64>().map_err(os)?,
-        "i4" => npy
-            .into_vec::<i32>()
-            .map_err(os)?
-            .into_iter()
-            .map(f64::from)
-            .collect(),
+        "i4" => npy.into_vec::<i32>().map_err(os)?.into_iter().map(f64::from).collect(),
         "i8" => npy
             .into_vec::<i64>()
             .map_err(os)?
             .into_iter()
             .map(|x| x as f64)
             .collect(),
-        "u4" => npy
-            .into_vec::<u32>()
-            .map_err(os)?
-            .into_iter()
-            .map(f64::from)
-            .collect(),
+        "u4" => npy.into_vec::<u32>().map_err(os)?.into_iter().map(f64::from).collect(),
         other => return Err(unsupported(name, other)),
     };
     Ok(Array { shape, data })
@@ -95,9 +77,7 @@ pub fn read_ict_template(path: impl AsRef<Path>) -> Result<(TriMesh, Vec<u32>), 
     let neutral = read_array(path, "neutral")?;
     let triangles = read_array(path, "triangles")?;
     let landmarks = read_array(path, "landmarks_multipie68")?;
-    let shape_error = |name: &str| {
-        IoError::malformed("NPZ", name.to_string(), "expected an array of shape (k, 3)")
-    };
+    let shape_error = |name: &str| IoError::malformed("NPZ", name.to_string(), "expected an array of shape (k, 3)");
     if neutral.shape.len() != 2 || neutral.shape[1] != 3 {
         return Err(shape_error("neutral"));
     }
@@ -111,9 +91,6 @@ pub fn read_ict_template(path: impl AsRef<Path>) -> Result<(TriMesh, Vec<u32>), 
         .collect();
     let n = positions.len();
     let tri = indices(&triangles, "triangles", n)?;
-    let mesh = TriMesh::new(
-        positions,
-        tri.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
-    );
+    let mesh = TriMesh::new(positions, tri.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect());
     Ok((mesh, indices(&landmarks, "landmarks_multipie68", n)?))
 }

@@ -40,9 +40,7 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
         let mut words = line.split_whitespace();
         let Some(tag) = words.next() else { continue };
         let nums = |words: std::str::SplitWhitespace, want: usize| -> Result<Vec<f64>, IoError> {
-            let v: Vec<f64> = words
-                .map(|t| parse_f64(t, FORMAT, n))
-                .collect::<Result<_, _>>()?;
+            let v: Vec<f64> = words.map(|t| parse_f64(t, FORMAT, n)).collect::<Result<_, _>>()?;
             if v.len() < want {
                 return Err(IoError::malformed(
                     FORMAT,
@@ -76,8 +74,7 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
                     let v = resolve(parts.next().unwrap_or(""), positions.len(), "vertex", n)?;
                     polygon.push(v as u32);
                     if let Some(t) = parts.next().filter(|s| !s.is_empty()) {
-                        corner_tex
-                            .push((v as u32, resolve(t, tex.len(), "texture coordinate", n)?));
+                        corner_tex.push((v as u32, resolve(t, tex.len(), "texture coordinate", n)?));
                     }
                     if let Some(q) = parts.next().filter(|s| !s.is_empty()) {
                         corner_nrm.push((v as u32, resolve(q, nrm.len(), "normal", n)?));
@@ -102,11 +99,7 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
         mesh.colors = Some(colors);
     }
     // First value seen at each vertex wins.
-    fn per_vertex<T: Copy + Default>(
-        count: usize,
-        corners: &[(u32, usize)],
-        values: &[T],
-    ) -> Option<Vec<T>> {
+    fn per_vertex<T: Copy + Default>(count: usize, corners: &[(u32, usize)], values: &[T]) -> Option<Vec<T>> {
         if corners.is_empty() {
             return None;
         }
@@ -127,11 +120,7 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
 
 /// Writes an OBJ mesh; numbers are written in their shortest exact decimal form.
 pub fn write(out: &mut dyn Write, mesh: &TriMesh) -> Result<(), IoError> {
-    w(writeln!(
-        out,
-        "# written by morphface {}",
-        env!("CARGO_PKG_VERSION")
-    ))?;
+    w(writeln!(out, "# written by morphface {}", env!("CARGO_PKG_VERSION")))?;
     for (i, p) in mesh.positions.iter().enumerate() {
         match &mesh.colors {
             Some(c) => {

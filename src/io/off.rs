@@ -55,8 +55,7 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
     let counts = if first.len() > 1 {
         first[1..].to_vec()
     } else {
-        next_tokens(&mut lines)?
-            .ok_or_else(|| IoError::truncated(FORMAT, "no vertex and face counts"))?
+        next_tokens(&mut lines)?.ok_or_else(|| IoError::truncated(FORMAT, "no vertex and face counts"))?
     };
     let line = lines.line();
     if counts.len() < 2 {
@@ -83,13 +82,12 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
         mesh.uvs = Some(Vec::new());
     }
     for v in 0..nv {
-        let t = next_tokens(&mut lines)?
-            .ok_or_else(|| IoError::truncated(FORMAT, format!("vertex {v} of {nv}")))?;
+        let t = next_tokens(&mut lines)?.ok_or_else(|| IoError::truncated(FORMAT, format!("vertex {v} of {nv}")))?;
         let n = lines.line();
         let num = |i: usize| -> Result<f64, IoError> {
-            let tok = t.get(i).ok_or_else(|| {
-                IoError::malformed(FORMAT, format!("line {n}"), "too few values for a vertex")
-            })?;
+            let tok = t
+                .get(i)
+                .ok_or_else(|| IoError::malformed(FORMAT, format!("line {n}"), "too few values for a vertex"))?;
             parse_f64(tok, FORMAT, n)
         };
         mesh.positions.push(Point3::new(num(0)?, num(1)?, num(2)?));
@@ -107,9 +105,7 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
                     "a colour needs 3 or 4 values",
                 ));
             }
-            let float = t[at..at + channels]
-                .iter()
-                .any(|s| s.contains(['.', 'e', 'E']));
+            let float = t[at..at + channels].iter().any(|s| s.contains(['.', 'e', 'E']));
             let mut rgba = [255u8; 4];
             for c in 0..channels {
                 let x = num(at + c)?;
@@ -128,11 +124,9 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
     }
     let mut polygon = Vec::new();
     for f in 0..nf {
-        let t = next_tokens(&mut lines)?
-            .ok_or_else(|| IoError::truncated(FORMAT, format!("face {f} of {nf}")))?;
+        let t = next_tokens(&mut lines)?.ok_or_else(|| IoError::truncated(FORMAT, format!("face {f} of {nf}")))?;
         let n = lines.line();
-        let k = count(&t[0])
-            .map_err(|_| IoError::malformed(FORMAT, format!("line {n}"), "bad corner count"))?;
+        let k = count(&t[0]).map_err(|_| IoError::malformed(FORMAT, format!("line {n}"), "bad corner count"))?;
         if k < 3 || t.len() < 1 + k {
             return Err(IoError::malformed(
                 FORMAT,

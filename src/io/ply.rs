@@ -83,15 +83,8 @@ impl Scalar {
 
 #[derive(Clone, Debug)]
 enum Property {
-    Scalar {
-        name: String,
-        ty: Scalar,
-    },
-    List {
-        name: String,
-        count: Scalar,
-        item: Scalar,
-    },
+    Scalar { name: String, ty: Scalar },
+    List { name: String, count: Scalar, item: Scalar },
 }
 
 impl Property {
@@ -166,10 +159,7 @@ fn read_header<R: BufRead>(lines: &mut LineReader<R>) -> Result<(Encoding, Vec<E
             ["comment", ..] | ["obj_info", ..] => {}
             ["format", kind, version] => {
                 if !version.starts_with('1') {
-                    return Err(header_error(
-                        n,
-                        format!("unsupported PLY version {version}"),
-                    ));
+                    return Err(header_error(n, format!("unsupported PLY version {version}")));
                 }
                 encoding = Some(match *kind {
                     "ascii" => Encoding::Ascii,
@@ -179,9 +169,9 @@ fn read_header<R: BufRead>(lines: &mut LineReader<R>) -> Result<(Encoding, Vec<E
                 });
             }
             ["element", name, count] => {
-                let count = count.parse::<usize>().map_err(|_| {
-                    header_error(n, format!("element count '{count}' is not a count"))
-                })?;
+                let count = count
+                    .parse::<usize>()
+                    .map_err(|_| header_error(n, format!("element count '{count}' is not a count")))?;
                 elements.push(Element {
                     name: name.to_string(),
                     count,
@@ -193,10 +183,8 @@ fn read_header<R: BufRead>(lines: &mut LineReader<R>) -> Result<(Encoding, Vec<E
                     .last_mut()
                     .ok_or_else(|| header_error(n, "property before any element"))?;
                 let count = Scalar::parse(count).filter(|s| s.is_integer());
-                let count = count
-                    .ok_or_else(|| header_error(n, "list counts must have an integer type"))?;
-                let item = Scalar::parse(item)
-                    .ok_or_else(|| header_error(n, format!("unknown type '{item}'")))?;
+                let count = count.ok_or_else(|| header_error(n, "list counts must have an integer type"))?;
+                let item = Scalar::parse(item).ok_or_else(|| header_error(n, format!("unknown type '{item}'")))?;
                 element.properties.push(Property::List {
                     name: name.to_string(),
                     count,
@@ -207,8 +195,7 @@ fn read_header<R: BufRead>(lines: &mut LineReader<R>) -> Result<(Encoding, Vec<E
                 let element = elements
                     .last_mut()
                     .ok_or_else(|| header_error(n, "property before any element"))?;
-                let ty = Scalar::parse(ty)
-                    .ok_or_else(|| header_error(n, format!("unknown type '{ty}'")))?;
+                let ty = Scalar::parse(ty).ok_or_else(|| header_error(n, format!("unknown type '{ty}'")))?;
                 element.properties.push(Property::Scalar {
                     name: name.to_string(),
                     ty,
@@ -218,8 +205,7 @@ fn read_header<R: BufRead>(lines: &mut LineReader<R>) -> Result<(Encoding, Vec<E
             _ => return Err(header_error(n, format!("cannot read '{line}'"))),
         }
     }
-    let encoding =
-        encoding.ok_or_else(|| header_error(lines.line(), "the header has no 'format' line"))?;
+    let encoding = encoding.ok_or_else(|| header_error(lines.line(), "the header has no 'format' line"))?;
     Ok((encoding, elements))
 }
 
@@ -250,9 +236,7 @@ impl<R: Read> ValueSource for Binary<R> {
         let mut buf = [0u8; 8];
         let bytes = &mut buf[..ty.size()];
         self.reader.read_exact(bytes).map_err(|e| match e.kind() {
-            std::io::ErrorKind::UnexpectedEof => {
-                IoError::truncated(FORMAT, format!("in {}", cx.at()))
-            }
+            std::io::ErrorKind::UnexpectedEof => IoError::truncated(FORMAT, format!("in {}", cx.at())),
             _ => IoError::stream(e),
         })?;
         Ok(ty.decode(bytes, self.big_endian))
@@ -308,13 +292,7 @@ fn read_body(elements: &[Element], src: &mut impl ValueSource) -> Result<TriMesh
         let slots: Vec<Slot> = element
             .properties
             .iter()
-            .map(|p| {
-                if is_vertex {
-                    vertex_slot(p.name())
-                } else {
-                    Slot::Skip
-                }
-            })
+            .map(|p| if is_vertex { vertex_slot(p.name()) } else { Slot::Skip })
             .collect();
         let has = |f: fn(Slot) -> bool| slots.iter().any(|&s| f(s));
         if is_vertex {
@@ -336,20 +314,17 @@ fn read_body(elements: &[Element], src: &mut impl ValueSource) -> Result<TriMesh
                 mesh.uvs = Some(Vec::with_capacity(reserve));
             }
         }
-        let face_list = if is_face {
-            let found = element.properties.iter().position(|p| {
-                matches!(p, Property::List { name, .. } if name == "vertex_indices" || name == "vertex_index")
-            });
-            Some(found.ok_or_else(|| {
-                IoError::malformed(
-                    FORMAT,
-                    "header",
-                    "the face element has no vertex_indices list",
-                )
-            })?)
-        } else {
-            None
-        };
+        let face_list =
+            if is_face {
+                let found = element.properties.iter().position(
+                    |p| matches!(p, Property::List { name, .. } if name == "vertex_indices" || name == "vertex_index"),
+                );
+                Some(found.ok_or_else(|| {
+                    IoError::malformed(FORMAT, "header", "the face element has no vertex_indices list")
+                })?)
+            } else {
+                None
+            };
         if is_face {
             mesh.triangles.reserve(reserve);
         }
@@ -451,11 +426,7 @@ pub fn write(out: &mut dyn Write, mesh: &TriMesh, options: WriteOptions) -> Resu
             "PLY output holds at most 2^31 - 1 vertices".into(),
         ));
     }
-    let real = if options.single_precision {
-        "float"
-    } else {
-        "double"
-    };
+    let real = if options.single_precision { "float" } else { "double" };
     let format = if options.binary {
         "binary_little_endian"
     } else {
@@ -572,18 +543,13 @@ mod tests {
     fn big_endian_with_odd_property_order_and_quads() {
         let header = "ply\r\nformat binary_big_endian 1.0\r\nelement vertex 4\r\nproperty uchar red\r\nproperty float z\r\nproperty double x\r\nproperty short junk\r\nproperty float y\r\nelement face 1\r\nproperty int flags\r\nproperty list ushort uint vertex_indices\r\nelement edge 1\r\nproperty list uchar int vertex_indices\r\nend_header\r\n";
         let mut body = Vec::new();
-        for (i, (x, y, z)) in [
-            (0.0, 0.0, 0.5),
-            (1.0, 0.0, 0.5),
-            (1.0, 1.0, 0.5),
-            (0.0, 1.0, 0.5),
-        ]
-        .into_iter()
-        .enumerate()
+        for (i, (x, y, z)) in [(0.0, 0.0, 0.5), (1.0, 0.0, 0.5), (1.0, 1.0, 0.5), (0.0, 1.0, 0.5)]
+            .into_iter()
+            .enumerate()
         {
             body.push(10 * i as u8);
             body.extend_from_slice(&(z as f32).to_be_bytes());
-            body.extend_from_slice(&(x as f64).to_be_bytes());
+            body.extend_from_slice(&f64::to_be_bytes(x));
             body.extend_from_slice(&7i16.to_be_bytes());
             body.extend_from_slice(&(y as f32).to_be_bytes());
         }
@@ -632,10 +598,7 @@ mod tests {
         let err = read(&buf[..buf.len() - 5]).unwrap_err();
         assert!(matches!(err, IoError::Truncated { .. }), "{err}");
         assert!(err.to_string().contains("face 7"), "{err}");
-        let err = read(
-            &b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n"[..],
-        )
-        .unwrap_err();
+        let err = read(&b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n"[..]).unwrap_err();
         assert!(err.to_string().contains("lacks x, y or z"), "{err}");
         let err = read(&b"plx\n"[..]).unwrap_err();
         assert!(err.to_string().contains("does not start with 'ply'"));

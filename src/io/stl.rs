@@ -109,10 +109,7 @@ pub fn read(mut reader: impl BufRead) -> Result<TriMesh, IoError> {
         }
     }
     if !corners.is_empty() {
-        return Err(IoError::truncated(
-            FORMAT,
-            "the last facet has no 'endloop'",
-        ));
+        return Err(IoError::truncated(FORMAT, "the last facet has no 'endloop'"));
     }
     Ok(welder.mesh)
 }
@@ -121,9 +118,8 @@ pub fn read(mut reader: impl BufRead) -> Result<TriMesh, IoError> {
 pub fn write(out: &mut dyn Write, mesh: &TriMesh, options: WriteOptions) -> Result<(), IoError> {
     let normals = face_normals(mesh);
     if options.binary {
-        let count = u32::try_from(mesh.triangles.len()).map_err(|_| {
-            IoError::Unsupported("binary STL holds at most 2^32 - 1 triangles".into())
-        })?;
+        let count = u32::try_from(mesh.triangles.len())
+            .map_err(|_| IoError::Unsupported("binary STL holds at most 2^32 - 1 triangles".into()))?;
         let mut header = [0u8; 80];
         let tag = b"binary STL written by morphface";
         header[..tag.len()].copy_from_slice(tag);
@@ -133,8 +129,7 @@ pub fn write(out: &mut dyn Write, mesh: &TriMesh, options: WriteOptions) -> Resu
             let mut rec = [0u8; 50];
             let p = mesh.triangle_points(t);
             let values = [
-                n.x, n.y, n.z, p[0].x, p[0].y, p[0].z, p[1].x, p[1].y, p[1].z, p[2].x, p[2].y,
-                p[2].z,
+                n.x, n.y, n.z, p[0].x, p[0].y, p[0].z, p[1].x, p[1].y, p[1].z, p[2].x, p[2].y, p[2].z,
             ];
             for (i, v) in values.iter().enumerate() {
                 rec[4 * i..4 * i + 4].copy_from_slice(&(*v as f32).to_le_bytes());
@@ -144,11 +139,7 @@ pub fn write(out: &mut dyn Write, mesh: &TriMesh, options: WriteOptions) -> Resu
     } else {
         w(writeln!(out, "solid morphface"))?;
         for (t, n) in normals.iter().enumerate() {
-            w(writeln!(
-                out,
-                "facet normal {} {} {}\n outer loop",
-                n.x, n.y, n.z
-            ))?;
+            w(writeln!(out, "facet normal {} {} {}\n outer loop", n.x, n.y, n.z))?;
             for p in mesh.triangle_points(t) {
                 w(writeln!(out, "  vertex {} {} {}", p.x, p.y, p.z))?;
             }
@@ -193,9 +184,7 @@ mod tests {
     #[test]
     fn garbage_is_rejected() {
         assert!(read(&b"hello world"[..]).is_err());
-        let err =
-            read(&b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"[..])
-                .unwrap_err();
+        let err = read(&b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"[..]).unwrap_err();
         assert!(matches!(err, IoError::Truncated { .. }));
     }
 }

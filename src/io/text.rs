@@ -25,11 +25,7 @@ impl<R: BufRead> LineReader<R> {
         self.buf.clear();
         let read = self.reader.read_line(&mut self.buf).map_err(|e| {
             if e.kind() == std::io::ErrorKind::InvalidData {
-                IoError::malformed(
-                    "text",
-                    format!("line {}", self.line + 1),
-                    "not valid UTF-8 text",
-                )
+                IoError::malformed("text", format!("line {}", self.line + 1), "not valid UTF-8 text")
             } else {
                 IoError::stream(e)
             }
@@ -118,33 +114,24 @@ impl<R: BufRead> Tokens<R> {
 
     /// The next token; the end of the input is an error naming `context`.
     pub fn expect(&mut self, format: &'static str, context: &str) -> Result<String, IoError> {
-        self.next()?
-            .ok_or_else(|| IoError::truncated(format, context))
+        self.next()?.ok_or_else(|| IoError::truncated(format, context))
     }
 }
 
 /// Parses a number token, naming the format and line on failure. NaN and
 /// infinities are accepted (readers keep them for repair to remove).
 pub(crate) fn parse_f64(token: &str, format: &'static str, line: usize) -> Result<f64, IoError> {
-    token.parse::<f64>().map_err(|_| {
-        IoError::malformed(
-            format,
-            format!("line {line}"),
-            format!("'{token}' is not a number"),
-        )
-    })
+    token
+        .parse::<f64>()
+        .map_err(|_| IoError::malformed(format, format!("line {line}"), format!("'{token}' is not a number")))
 }
 
 /// Parses a vertex index token (an integer that may be negative for
 /// formats with relative indices).
 pub(crate) fn parse_i64(token: &str, format: &'static str, line: usize) -> Result<i64, IoError> {
-    token.parse::<i64>().map_err(|_| {
-        IoError::malformed(
-            format,
-            format!("line {line}"),
-            format!("'{token}' is not an integer"),
-        )
-    })
+    token
+        .parse::<i64>()
+        .map_err(|_| IoError::malformed(format, format!("line {line}"), format!("'{token}' is not an integer")))
 }
 
 /// Converts a non-negative index that must fit u32.

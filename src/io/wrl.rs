@@ -109,11 +109,7 @@ impl Cursor {
 
     /// Reads a node value `[DEF name] Type { field [ ... ] }` (or `USE name`)
     /// and returns the numbers of its array field `field`.
-    fn array_node(
-        &mut self,
-        field: &str,
-        defs: &mut HashMap<String, Vec<f64>>,
-    ) -> Result<Vec<f64>, IoError> {
+    fn array_node(&mut self, field: &str, defs: &mut HashMap<String, Vec<f64>>) -> Result<Vec<f64>, IoError> {
         let (mut t, _) = self.next("a node")?;
         if t == "USE" {
             let (name, line) = self.next("USE")?;
@@ -153,19 +149,13 @@ impl Cursor {
 
 /// Splits `-1`-separated polygons.
 fn polygons(indices: &[i64]) -> Vec<&[i64]> {
-    indices
-        .split(|&i| i < 0)
-        .filter(|p| !p.is_empty())
-        .collect()
+    indices.split(|&i| i < 0).filter(|p| !p.is_empty()).collect()
 }
 
 /// Reads the `IndexedFaceSet`s of a VRML 2.0 file.
 pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
     let mut lines = LineReader::new(reader);
-    let first = lines
-        .next_line()?
-        .map(|(_, l)| l.to_string())
-        .unwrap_or_default();
+    let first = lines.next_line()?.map(|(_, l)| l.to_string()).unwrap_or_default();
     if first.starts_with("#VRML V1.0") {
         return Err(IoError::Unsupported(
             "VRML 1.0 files are not supported; only VRML 2.0 IndexedFaceSet".into(),
@@ -197,8 +187,7 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
         c.at += 1;
         c.expect("{", "IndexedFaceSet")?;
         let (mut points, mut color, mut tex) = (Vec::new(), Vec::new(), Vec::new());
-        let (mut coord_index, mut tex_index, mut color_index) =
-            (Vec::new(), Vec::new(), Vec::new());
+        let (mut coord_index, mut tex_index, mut color_index) = (Vec::new(), Vec::new(), Vec::new());
         let mut per_vertex = true;
         loop {
             let (field, line) = c.next("IndexedFaceSet")?;
@@ -212,11 +201,7 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
                 "colorIndex" => color_index = c.integers("colorIndex")?,
                 "colorPerVertex" => per_vertex = c.next("colorPerVertex")?.0 != "FALSE",
                 _ => c.skip_value().map_err(|_| {
-                    IoError::malformed(
-                        FORMAT,
-                        format!("line {line}"),
-                        format!("cannot skip field '{field}'"),
-                    )
+                    IoError::malformed(FORMAT, format!("line {line}"), format!("cannot skip field '{field}'"))
                 })?,
             }
         }
@@ -229,11 +214,8 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
         }
         let base = mesh.positions.len();
         let count = points.len() / 3;
-        mesh.positions.extend(
-            points
-                .chunks_exact(3)
-                .map(|p| Point3::new(p[0], p[1], p[2])),
-        );
+        mesh.positions
+            .extend(points.chunks_exact(3).map(|p| Point3::new(p[0], p[1], p[2])));
         let mut polygon = Vec::new();
         for poly in polygons(&coord_index) {
             polygon.clear();
@@ -268,19 +250,10 @@ pub fn read(reader: impl BufRead) -> Result<TriMesh, IoError> {
         let tex_count = tex.len() / 2;
         if tex_count > 0 {
             any_uv = true;
-            let corners = if tex_index.is_empty() {
-                &coord_index
-            } else {
-                &tex_index
-            };
+            let corners = if tex_index.is_empty() { &coord_index } else { &tex_index };
             let mut set = vec![false; count];
             for (&v, &t) in coord_index.iter().zip(corners.iter()) {
-                if v >= 0
-                    && t >= 0
-                    && (v as usize) < count
-                    && (t as usize) < tex_count
-                    && !set[v as usize]
-                {
+                if v >= 0 && t >= 0 && (v as usize) < count && (t as usize) < tex_count && !set[v as usize] {
                     set[v as usize] = true;
                     uvs[base + v as usize] = [tex[2 * t as usize], tex[2 * t as usize + 1]];
                 }
@@ -328,9 +301,6 @@ mod tests {
         let err = read(bad.as_bytes()).unwrap_err();
         assert!(err.to_string().contains("index 7"), "{err}");
         let cut = &SQUARE[..SQUARE.len() / 2];
-        assert!(matches!(
-            read(cut.as_bytes()),
-            Err(IoError::Truncated { .. })
-        ));
+        assert!(matches!(read(cut.as_bytes()), Err(IoError::Truncated { .. })));
     }
 }

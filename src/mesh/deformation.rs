@@ -140,11 +140,7 @@ mod tests {
             let g = DeformationGradient::new(&m, column).unwrap();
             let a = Matrix3::new(1.2, 0.1, -0.3, 0.05, 0.9, 0.2, 0.4, -0.1, 1.1);
             let t = Vector3::new(3.0, -2.0, 0.5);
-            let moved: Vec<_> = m
-                .positions
-                .iter()
-                .map(|p| Point3::from(a * p.coords + t))
-                .collect();
+            let moved: Vec<_> = m.positions.iter().map(|p| Point3::from(a * p.coords + t)).collect();
             let cols: Vec<_> = g.template_columns.iter().map(|n| a * n).collect();
             for c in 0..3 {
                 let rows = apply(&g.operator, &unknowns(&moved, &cols, c));
@@ -156,11 +152,7 @@ mod tests {
             }
             let d = deformation_smoothness(&m, &g);
             for c in 0..3 {
-                assert!(
-                    apply(&d, &unknowns(&moved, &cols, c))
-                        .iter()
-                        .all(|r| r.abs() < 1e-12)
-                );
+                assert!(apply(&d, &unknowns(&moved, &cols, c)).iter().all(|r| r.abs() < 1e-12));
             }
         }
     }

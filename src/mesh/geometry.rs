@@ -83,11 +83,7 @@ pub fn vertex_normals(mesh: &TriMesh, weighting: NormalWeighting) -> Vec<Vector3
     }
     for n in &mut acc {
         let len = n.norm();
-        *n = if len > 0.0 {
-            *n / len
-        } else {
-            Vector3::zeros()
-        };
+        *n = if len > 0.0 { *n / len } else { Vector3::zeros() };
     }
     acc
 }
@@ -244,22 +240,14 @@ mod tests {
     #[test]
     fn octahedron_normals_point_outwards() {
         let m = octahedron();
-        for w in [
-            NormalWeighting::Angle,
-            NormalWeighting::Area,
-            NormalWeighting::Uniform,
-        ] {
+        for w in [NormalWeighting::Angle, NormalWeighting::Area, NormalWeighting::Uniform] {
             let n = vertex_normals(&m, w);
             for (p, n) in m.positions.iter().zip(&n) {
                 assert!((n - p.coords).norm() < 1e-12, "{w:?}: {n} at {p}");
             }
         }
         for (t, n) in face_normals(&m).iter().enumerate() {
-            let c = m
-                .triangle_points(t)
-                .iter()
-                .fold(Vector3::zeros(), |s, p| s + p.coords)
-                / 3.0;
+            let c = m.triangle_points(t).iter().fold(Vector3::zeros(), |s, p| s + p.coords) / 3.0;
             assert!((n - c.normalize()).norm() < 1e-12);
         }
     }

@@ -56,14 +56,7 @@ fn vertex_pattern(mesh: &TriMesh) -> (Vec<usize>, Vec<usize>) {
 
 /// Adds `w` to the edge `(i, j)` entries and `-w` to both diagonals.
 #[inline]
-fn add_edge_weight(
-    indptr: &[usize],
-    indices: &[usize],
-    data: &mut [f64],
-    i: usize,
-    j: usize,
-    w: f64,
-) {
+fn add_edge_weight(indptr: &[usize], indices: &[usize], data: &mut [f64], i: usize, j: usize, w: f64) {
     let slot = |r: usize, c: usize| {
         let row = &indices[indptr[r]..indptr[r + 1]];
         indptr[r] + row.binary_search(&c).expect("pattern holds every edge")
@@ -133,9 +126,7 @@ mod tests {
     use crate::mesh::test_meshes::{grid, octahedron};
 
     fn row_sums(l: &CsMat<f64>) -> Vec<f64> {
-        l.outer_iterator()
-            .map(|row| row.data().iter().sum())
-            .collect()
+        l.outer_iterator().map(|row| row.data().iter().sum()).collect()
     }
 
     #[test]

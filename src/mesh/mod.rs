@@ -44,20 +44,14 @@ pub struct TriMesh {
 pub enum MeshError {
     #[error("the mesh is empty: it has {vertices} vertices and {triangles} triangles")]
     Empty { vertices: usize, triangles: usize },
-    #[error(
-        "triangle {triangle} refers to vertex {index}, but the mesh has only {vertex_count} vertices"
-    )]
+    #[error("triangle {triangle} refers to vertex {index}, but the mesh has only {vertex_count} vertices")]
     IndexOutOfRange {
         triangle: usize,
         index: u64,
         vertex_count: usize,
     },
     #[error("vertex {vertex} has a non-finite coordinate ({value} on axis {axis})")]
-    NonFinite {
-        vertex: usize,
-        axis: usize,
-        value: f64,
-    },
+    NonFinite { vertex: usize, axis: usize, value: f64 },
     #[error("the {attribute} attribute has {len} entries, but the mesh has {expected} vertices")]
     AttributeLength {
         attribute: &'static str,
@@ -304,11 +298,7 @@ mod tests {
         m.positions[4].y = f64::NAN;
         assert!(matches!(
             m.validate(),
-            Err(MeshError::NonFinite {
-                vertex: 4,
-                axis: 1,
-                ..
-            })
+            Err(MeshError::NonFinite { vertex: 4, axis: 1, .. })
         ));
         let mut m = test_meshes::octahedron();
         m.colors = Some(vec![[0; 4]; 5]);
@@ -320,10 +310,7 @@ mod tests {
                 ..
             })
         ));
-        assert!(matches!(
-            TriMesh::default().validate(),
-            Err(MeshError::Empty { .. })
-        ));
+        assert!(matches!(TriMesh::default().validate(), Err(MeshError::Empty { .. })));
     }
 
     #[test]

@@ -105,11 +105,7 @@ pub fn repair(mesh: &mut TriMesh, options: &RepairOptions) -> Result<RepairRepor
         vertex_map: (0..mesh.vertex_count() as u32).collect(),
         ..Default::default()
     };
-    let finite: Vec<bool> = mesh
-        .positions
-        .iter()
-        .map(|p| p.iter().all(|x| x.is_finite()))
-        .collect();
+    let finite: Vec<bool> = mesh.positions.iter().map(|p| p.iter().all(|x| x.is_finite())).collect();
     if finite.contains(&false) {
         let map = mesh.retain_vertices(&finite);
         compose(&mut report.vertex_map, &map);
@@ -117,11 +113,7 @@ pub fn repair(mesh: &mut TriMesh, options: &RepairOptions) -> Result<RepairRepor
     }
     if let Some(d) = options.merge_distance {
         let map = merge_map(mesh, d);
-        let merged = map
-            .iter()
-            .enumerate()
-            .filter(|&(v, &m)| m as usize != v)
-            .count();
+        let merged = map.iter().enumerate().filter(|&(v, &m)| m as usize != v).count();
         if merged > 0 {
             let (compact, count) = compact_targets(&map);
             mesh.remap_vertices(&compact, count);
@@ -219,9 +211,7 @@ fn merge_map(mesh: &TriMesh, distance: f64) -> Vec<u32> {
         let r = uf.find(v) as usize;
         smallest[r] = smallest[r].min(v);
     }
-    (0..n as u32)
-        .map(|v| smallest[uf.find(v) as usize])
-        .collect()
+    (0..n as u32).map(|v| smallest[uf.find(v) as usize]).collect()
 }
 
 /// Turns "merge into vertex w" targets into a compact renumbering.
@@ -234,10 +224,7 @@ fn compact_targets(target: &[u32]) -> (Vec<u32>, usize) {
             count += 1;
         }
     }
-    (
-        target.iter().map(|&t| new_index[t as usize]).collect(),
-        count as usize,
-    )
+    (target.iter().map(|&t| new_index[t as usize]).collect(), count as usize)
 }
 
 /// `map := step ∘ map`, keeping removed vertices removed.
@@ -275,10 +262,7 @@ fn detach_non_manifold_edges(mesh: &mut TriMesh) -> (usize, usize) {
                 (k, tri[k] < tri[(k + 1) % 3])
             };
             let (_, first_dir) = dir(faces[0]);
-            let partner = faces[1..]
-                .iter()
-                .position(|&t| dir(t).1 != first_dir)
-                .map(|i| i + 1);
+            let partner = faces[1..].iter().position(|&t| dir(t).1 != first_dir).map(|i| i + 1);
             let extra: Vec<u32> = faces
                 .iter()
                 .enumerate()

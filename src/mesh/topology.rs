@@ -203,10 +203,7 @@ pub fn boundary_loops(mesh: &TriMesh) -> Vec<Vec<u32>> {
     directed.sort_unstable();
     let outgoing = Csr::from_pairs(
         mesh.vertex_count(),
-        directed
-            .iter()
-            .enumerate()
-            .map(|(i, &(a, _))| (a, i as u32)),
+        directed.iter().enumerate().map(|(i, &(a, _))| (a, i as u32)),
     );
     let mut used = vec![false; directed.len()];
     let mut loops = Vec::new();
@@ -220,20 +217,12 @@ pub fn boundary_loops(mesh: &TriMesh) -> Vec<Vec<u32>> {
             used[h] = true;
             let (a, b) = directed[h];
             cycle.push(a);
-            match outgoing
-                .row(b as usize)
-                .iter()
-                .find(|&&next| !used[next as usize])
-            {
+            match outgoing.row(b as usize).iter().find(|&&next| !used[next as usize]) {
                 Some(&next) => h = next as usize,
                 None => break, // closed (back at the start) or an open chain
             }
         }
-        let min_pos = cycle
-            .iter()
-            .enumerate()
-            .min_by_key(|&(_, &v)| v)
-            .map(|(i, _)| i);
+        let min_pos = cycle.iter().enumerate().min_by_key(|&(_, &v)| v).map(|(i, _)| i);
         cycle.rotate_left(min_pos.unwrap_or(0));
         loops.push(cycle);
     }
@@ -351,10 +340,7 @@ pub(crate) fn corner_fans(mesh: &TriMesh, edges: &Edges) -> (Vec<u32>, Vec<u32>)
     let mut uf = UnionFind::new(mesh.triangles.len() * 3);
     let corner_of = |t: u32, v: u32| -> u32 {
         let tri = mesh.triangles[t as usize];
-        let k = tri
-            .iter()
-            .position(|&w| w == v)
-            .expect("vertex of its triangle");
+        let k = tri.iter().position(|&w| w == v).expect("vertex of its triangle");
         t * 3 + k as u32
     };
     for e in 0..edges.len() {
@@ -405,9 +391,7 @@ pub fn unreferenced_vertices(mesh: &TriMesh) -> Vec<u32> {
             used[v as usize] = true;
         }
     }
-    (0..mesh.vertex_count() as u32)
-        .filter(|&v| !used[v as usize])
-        .collect()
+    (0..mesh.vertex_count() as u32).filter(|&v| !used[v as usize]).collect()
 }
 
 /// Edges used by exactly two triangles that traverse it in the same
@@ -480,13 +464,8 @@ mod tests {
                 .iter()
                 .map(|p| p + nalgebra::Vector3::new(10.0, 0.0, 0.0)),
         );
-        m.triangles.extend(
-            small
-                .triangles
-                .iter()
-                .take(1)
-                .map(|t| t.map(|i| i + offset)),
-        );
+        m.triangles
+            .extend(small.triangles.iter().take(1).map(|t| t.map(|i| i + offset)));
         let c = connected_components(&m);
         // grid, one triangle, and three unreferenced octahedron vertices.
         assert_eq!(c.count(), 5);

@@ -10,7 +10,11 @@ pub fn data_dir() -> PathBuf {
     let dir = std::env::var_os("MORPHFACE_DATA")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    assert!(dir.join("README.md").exists(), "real face data not found at {} (set MORPHFACE_DATA)", dir.display());
+    assert!(
+        dir.join("README.md").exists(),
+        "real face data not found at {} (set MORPHFACE_DATA)",
+        dir.display()
+    );
     dir
 }
 

@@ -1,0 +1,146 @@
+//! The `morphface` program, run as a user would.
+
+mod common;
+
+use morphface::mesh::laplacian::{LaplacianKind, laplacian};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn morphface(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_morphface"))
+        .args(args)
+        .output()
+        .expect("run morphface")
+}
+
+fn template() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/template/ict_neutral.ply")
+}
+
+#[test]
+fn inspect_reports_structure_and_problems() {
+    let out = morphface(&["inspect", template().to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["vertices"], 9409);
+    assert_eq!(r["triangles"], 18461);
+    assert_eq!(r["units_guess"], "Centimetres");
+    assert_eq!(r["boundary_loop_lengths"].as_array().unwrap().len(), 4);
+    assert_eq!(r["problems"]["non_manifold_edges"], 0);
+
+    let flame = common::data_dir().join("scans/flame-demo/scan.ply");
+    let out = morphface(&["inspect", flame.to_str().unwrap(), "--json"]);
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["units_guess"], "Metres");
+    assert_eq!(r["problems"]["non_manifold_edges"], 11);
+    assert_eq!(r["problems"]["unreferenced_vertices"], 62);
+    assert_eq!(r["repair_would_change"]["unreferenced_vertices_removed"], 62);
+
+    let text = morphface(&["inspect", flame.to_str().unwrap()]);
+    let text = String::from_utf8(text.stdout).unwrap();
+    assert!(text.contains("11 non-manifold edges"), "{text}");
+}
+
+fn read_mtx(path: &Path) -> (usize, Vec<(usize, usize, f64)>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines().filter(|l| !l.starts_with('%'));
+    let header: Vec<usize> = lines
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let entries: Vec<(usize, usize, f64)> = lines
+        .map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            (w[0].parse().unwrap(), w[1].parse().unwrap(), w[2].parse().unwrap())
+        })
+        .collect();
+    assert_eq!(header[2], entries.len());
+    (header[0], entries)
+}
+
+#[test]
+fn laplacian_matrix_market_is_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = morphface::io::read_mesh(template()).unwrap();
+    for (kind, name) in [
+        (LaplacianKind::Cotangent, "cotangent"),
+        (LaplacianKind::Uniform, "uniform"),
+    ] {
+        let out_path = dir.path().join(format!("{name}.mtx"));
+        let out = morphface(&[
+            "laplacian",
+            "--mesh",
+            template().to_str().unwrap(),
+            "--kind",
+            name,
+            "--out",
+            out_path.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let (n, entries) = read_mtx(&out_path);
+        let l = laplacian(&mesh, kind).unwrap();
+        assert_eq!(n, 9409);
+        assert_eq!(entries.len(), l.nnz());
+        for (i, j, v) in entries {
+            assert_eq!(*l.get(i - 1, j - 1).unwrap(), v, "entry ({i}, {j})");
+        }
+    }
+}
+
+#[test]
+fn errors_name_the_problem_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = morphface(&["inspect", "/no/such/mesh.ply"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/mesh.ply"));
+
+    let bad = dir.path().join("flat.off");
+    std::fs::write(&bad, "OFF\n3 1 0\n0 0 0\n1 0 0\n2 0 0\n3 0 1 2\n").unwrap();
+    let target = dir.path().join("L.mtx");
+    let out = morphface(&[
+        "laplacian",
+        "--mesh",
+        bad.to_str().unwrap(),
+        "--out",
+        target.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("degenerate"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!target.exists());
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        1,
+        "no temporary file is left behind"
+    );
+}
+
+#[test]
+fn convert_repairs_and_keeps_landmarks_on_their_vertices() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_mesh = dir.path().join("ict.obj");
+    let out_lm = dir.path().join("ict_landmarks.txt");
+    let out = morphface(&[
+        "convert",
+        common::ict_npz().to_str().unwrap(),
+        out_mesh.to_str().unwrap(),
+        "--repair",
+        "--landmark-indices",
+        out_lm.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (m, l) = morphface::io::npz::read_ict_template(common::ict_npz()).unwrap();
+    assert_eq!(morphface::io::read_mesh(&out_mesh).unwrap(), m);
+    assert_eq!(morphface::io::landmarks::read_vertex_indices(&out_lm).unwrap(), l);
+    // The shipped template is this conversion, in single precision.
+    let shipped = morphface::io::read_mesh(template()).unwrap();
+    assert_eq!(shipped.triangles, m.triangles);
+    assert!(shipped.positions.iter().zip(&m.positions).all(|(a, b)| a == b));
+    let shipped_lm = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/template/ict_neutral_landmarks.txt");
+    assert_eq!(morphface::io::landmarks::read_vertex_indices(shipped_lm).unwrap(), l);
+}
