@@ -55,3 +55,11 @@ add_test(NAME static_link COMMAND test_static_link)
 add_executable(bench_mesh bench_mesh.cpp)
 target_compile_definitions(bench_mesh PRIVATE MORPHFACE_SOURCE_DIR="${MORPHFACE_SOURCE_DIR}")
 target_link_libraries(bench_mesh PRIVATE MorphFace::morphface openmesh_reference)
+
+# The README's quick start, compiled and run.
+add_executable(readme_quick_start readme_quick_start.cpp)
+target_include_directories(readme_quick_start PRIVATE ${PCL_INCLUDE_DIRS})
+target_link_libraries(readme_quick_start PRIVATE MorphFace::morphface ${PCL_LIBRARIES})
+add_test(NAME readme_quick_start
+         COMMAND sh -c "cp '${MORPHFACE_SOURCE_DIR}/data/template/ict_neutral.ply' scan.ply && '$<TARGET_FILE:readme_quick_start>'"
+         WORKING_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}")

@@ -91,7 +91,13 @@ thread_local! {
 
 fn set_last_error(message: &str) {
     let c = CString::new(message.replace('\0', " ")).unwrap_or_default();
-    LAST_ERROR.with(|e| *e.borrow_mut() = c);
+    // try_with: during thread teardown the slot may be gone; never panic here,
+    // this runs outside the panic boundary.
+    let _ = LAST_ERROR.try_with(|e| {
+        if let Ok(mut slot) = e.try_borrow_mut() {
+            *slot = c;
+        }
+    });
 }
 
 /// Runs the body of an entry point: converts its error into a status and
@@ -124,7 +130,9 @@ pub(crate) fn boundary(body: impl FnOnce() -> Result<(), FfiError>) -> mf_status
 /// until the next morphface call on the same thread; never free it.
 #[unsafe(no_mangle)]
 pub extern "C" fn mf_last_error_message() -> *const c_char {
-    LAST_ERROR.with(|e| e.borrow().as_ptr())
+    LAST_ERROR
+        .try_with(|e| e.try_borrow().map(|s| s.as_ptr()).unwrap_or(c"".as_ptr()))
+        .unwrap_or(c"".as_ptr())
 }
 
 /// A static name for a status code (`"MF_ERROR_PARSE"`, …), or
