@@ -9,6 +9,8 @@
 //! - [`mesh`]: the triangle mesh type, topology, geometry, Laplacians,
 //!   deformation gradients and repairs;
 //! - [`io`]: mesh and landmark file formats;
+//! - [`spatial`]: exact closest points, nearest neighbours, correspondence rules;
+//! - [`rigid`]: similarity alignment from landmarks (robust to wrong ones) and ICP;
 //! - [`ffi`]: the `extern "C"` interface (header `include/morphface.h`).
 //!
 //! Units are those of the input data throughout; nothing is rescaled
@@ -21,5 +23,8 @@
 pub mod ffi;
 pub mod io;
 pub mod mesh;
+pub mod parallel;
+pub mod rigid;
+pub mod spatial;
 
 pub use mesh::{MeshError, TriMesh};

@@ -4,7 +4,6 @@
 use super::IoError;
 use crate::mesh::TriMesh;
 use nalgebra::Point3;
-use npyz::npz::NpzArchive;
 use std::path::Path;
 
 /// An array read from an archive, converted to `f64`, with its shape.
@@ -26,11 +25,14 @@ pub fn read_array(path: &Path, name: &str) -> Result<Array, IoError> {
         path: path.to_path_buf(),
         source,
     };
-    let mut archive = NpzArchive::open(path).map_err(os)?;
-    let npy = archive
-        .by_name(name)
-        .map_err(os)?
-        .ok_or_else(|| IoError::malformed("NPZ", path.display().to_string(), format!("no array named '{name}'")))?;
+    let file = std::fs::File::open(path).map_err(os)?;
+    let malformed = |message: String| IoError::malformed("NPZ", path.display().to_string(), message);
+    let mut archive = zip::ZipArchive::new(std::io::BufReader::new(file))
+        .map_err(|e| malformed(format!("not a zip archive: {e}")))?;
+    let entry = archive
+        .by_name(&format!("{name}.npy"))
+        .map_err(|_| malformed(format!("no array named '{name}'")))?;
+    let npy = npyz::NpyFile::new(std::io::BufReader::new(entry)).map_err(os)?;
     let shape = npy.shape().to_vec();
     let dtype = npy.dtype();
     let descr = dtype.descr();
