@@ -34,6 +34,13 @@ inline std::vector<RealMesh> real_meshes() {
             {"nricp-missing", d + "nricp/faceTargetMissing.ply"}};
 }
 
+// The real scans only (without the template).
+inline std::vector<RealMesh> real_scans() {
+    auto all = real_meshes();
+    all.erase(all.begin());
+    return all;
+}
+
 inline void PrintTo(const RealMesh& m, std::ostream* os) { *os << m.name; }
 
 inline PlainMesh to_plain(const morphface::Mesh& m) { return PlainMesh{m.vertices(), m.triangles()}; }

@@ -31,6 +31,61 @@
 #define MF_SAVE_FLOAT32 2
 
 /**
+ * ICP metric.
+ */
+#define MF_ICP_POINT_TO_POINT 0
+
+/**
+ * Point-to-plane ICP (the default: faster convergence on smooth surfaces).
+ */
+#define MF_ICP_POINT_TO_PLANE 1
+
+/**
+ * No distance limit.
+ */
+#define MF_DISTANCE_LIMIT_NONE 0
+
+/**
+ * `distance_limit` in scan units.
+ */
+#define MF_DISTANCE_LIMIT_ABSOLUTE 1
+
+/**
+ * `distance_limit` times the template's mean edge length.
+ */
+#define MF_DISTANCE_LIMIT_EDGE_MULTIPLE 2
+
+/**
+ * Weight 1 for every accepted correspondence.
+ */
+#define MF_ROBUST_NONE 0
+
+/**
+ * Welsch weights exp(-r²/2s²).
+ */
+#define MF_ROBUST_WELSCH 1
+
+/**
+ * Geman-McClure weights 1/(1 + r²/s²)².
+ */
+#define MF_ROBUST_GEMAN_MCCLURE 2
+
+/**
+ * Outcome per template vertex (`mf_find_correspondences`).
+ */
+#define MF_CORRESPONDENCE_ACCEPTED 0
+
+#define MF_CORRESPONDENCE_NO_TARGET 1
+
+#define MF_CORRESPONDENCE_BOUNDARY 2
+
+#define MF_CORRESPONDENCE_NORMAL 3
+
+#define MF_CORRESPONDENCE_DISTANCE 4
+
+#define MF_CORRESPONDENCE_CROSSING 5
+
+/**
  * The version of the C ABI. It changes whenever a declaration in
  * `morphface.h` changes incompatibly; the shared library's SONAME is
  * `libmorphface.so.<MF_ABI_VERSION>`.
@@ -60,6 +115,18 @@
  * the same handle; a function taking `mf_mesh*` needs exclusive access.
  */
 typedef struct mf_mesh mf_mesh;
+
+/**
+ * A kd-tree over points. Read-only after creation, shareable across threads.
+ */
+typedef struct mf_point_index mf_point_index;
+
+/**
+ * An exact closest-point index over a mesh (a bounding-volume hierarchy),
+ * independent of the mesh it was built from. Read-only after creation:
+ * queries may run concurrently from any number of threads.
+ */
+typedef struct mf_surface_index mf_surface_index;
 
 /**
  * The result of every fallible call: `MF_OK` (0) or one of the `MF_ERROR_*`
@@ -238,6 +305,168 @@ typedef struct mf_topology_info {
 typedef int32_t mf_laplacian_kind;
 
 /**
+ * `x ↦ scale · R x + t`, with `R` a proper rotation stored row-major
+ * (`rotation[3 * row + column]`).
+ */
+typedef struct mf_similarity {
+  double scale;
+  double rotation[9];
+  double translation[3];
+} mf_similarity;
+
+/**
+ * Robust landmark alignment report. Set `struct_size`.
+ */
+typedef struct mf_robust_alignment_report {
+  uint32_t struct_size;
+  /**
+   * Landmark pairs used in the final fit.
+   */
+  size_t inliers;
+  /**
+   * RMS residual of the inliers (target units).
+   */
+  double inlier_rms;
+  /**
+   * Robust estimate of the landmark noise (target units).
+   */
+  double noise_sigma;
+} mf_robust_alignment_report;
+
+/**
+ * ICP options; initialise with `mf_icp_options_default`.
+ */
+typedef struct mf_icp_options {
+  uint32_t struct_size;
+  /**
+   * `MF_ICP_POINT_TO_POINT` or `MF_ICP_POINT_TO_PLANE`.
+   */
+  int32_t metric;
+  /**
+   * Non-zero: estimate a scale too (point-to-point only).
+   */
+  int32_t with_scale;
+  uint32_t max_iterations;
+  /**
+   * Keep this fraction of the closest pairs, in (0, 1].
+   */
+  double trim_fraction;
+  /**
+   * Ignore pairs farther than this (target units); INFINITY: no limit.
+   */
+  double max_distance;
+  /**
+   * Stop when an update moves no point more than this fraction of the source's size.
+   */
+  double tolerance;
+} mf_icp_options;
+
+/**
+ * What ICP did. Set `struct_size`.
+ */
+typedef struct mf_icp_report {
+  uint32_t struct_size;
+  uint32_t iterations;
+  /**
+   * RMS distance of the kept pairs (target units).
+   */
+  double rms;
+  double inlier_fraction;
+  /**
+   * 1 when the tolerance was reached before `max_iterations`.
+   */
+  int32_t converged;
+} mf_icp_report;
+
+/**
+ * The feature a closest point lies on (`mf_closest_points_out.features`).
+ */
+typedef int32_t mf_feature;
+
+/**
+ * Where `mf_surface_index_closest_points` writes its results. Every pointer
+ * may be NULL (that result is not written); each non-NULL array has one
+ * entry per query (`barycentric`: three). Set `struct_size`.
+ */
+typedef struct mf_closest_points_out {
+  uint32_t struct_size;
+  /**
+   * Closest points (`data` NULL: not written; else `count` = query count).
+   */
+  struct mf_points_buffer points;
+  /**
+   * Distances in mesh units; +infinity where there is no closest point.
+   */
+  double *distances;
+  /**
+   * Triangle index in the mesh as given; `UINT32_MAX` where none.
+   */
+  uint32_t *triangles;
+  /**
+   * Barycentric coordinates in that triangle, 3 per query.
+   */
+  double *barycentric;
+  /**
+   * `MF_FEATURE_*` per query.
+   */
+  mf_feature *features;
+  /**
+   * 1 where the closest point lies on a boundary edge or vertex of the mesh, else 0.
+   */
+  uint8_t *on_boundary;
+} mf_closest_points_out;
+
+/**
+ * Correspondence rules, see `mf_find_correspondences`. Initialise with
+ * `mf_correspondence_rules_default`.
+ */
+typedef struct mf_correspondence_rules {
+  uint32_t struct_size;
+  /**
+   * Non-zero: reject closest points on a scan boundary edge or vertex.
+   */
+  int32_t reject_boundary;
+  /**
+   * Reject when normals differ by more than this many degrees; ≤ 0: off.
+   */
+  double max_normal_angle_deg;
+  /**
+   * `MF_DISTANCE_LIMIT_*`.
+   */
+  int32_t distance_limit_kind;
+  /**
+   * The limit: scan units (absolute) or a multiple of the template's mean edge.
+   */
+  double distance_limit;
+  /**
+   * Non-zero: reject when the segment to the target crosses the template.
+   */
+  int32_t reject_crossing;
+  /**
+   * `MF_ROBUST_*`.
+   */
+  int32_t robust_kind;
+  /**
+   * Scale of the robust weight, scan units.
+   */
+  double robust_scale;
+} mf_correspondence_rules;
+
+/**
+ * Counts of `mf_find_correspondences`. Set `struct_size`.
+ */
+typedef struct mf_correspondence_report {
+  uint32_t struct_size;
+  size_t accepted;
+  size_t no_target;
+  size_t boundary;
+  size_t normal;
+  size_t distance;
+  size_t crossing;
+  double mean_accepted_distance;
+} mf_correspondence_report;
+
+/**
  * Unit face normals weighted by the corner angle (the default).
  */
 #define MF_NORMALS_ANGLE 0
@@ -271,6 +500,26 @@ typedef int32_t mf_laplacian_kind;
  * A third of the incident triangle areas.
  */
 #define MF_AREAS_BARYCENTRIC 1
+
+/**
+ * No closest point (non-finite query, or none within the distance limit).
+ */
+#define MF_FEATURE_NONE 0
+
+/**
+ * Inside a triangle.
+ */
+#define MF_FEATURE_FACE 1
+
+/**
+ * On an edge.
+ */
+#define MF_FEATURE_EDGE 2
+
+/**
+ * On a vertex.
+ */
+#define MF_FEATURE_VERTEX 3
 
 /**
  * Success.
@@ -600,6 +849,197 @@ mf_status mf_mesh_laplacian(const struct mf_mesh *mesh,
                             size_t nnz_capacity,
                             size_t *rows,
                             size_t *nnz);
+
+/**
+ * The weighted least-squares similarity taking `src[i]` onto `dst[i]`
+ * (Umeyama); `weights` NULL or one per pair; `with_scale` 0 for a rigid
+ * motion. Pairs with a NaN point or zero weight are skipped.
+ * `MF_ERROR_DEGENERATE` when fewer than 3 usable pairs remain or they are
+ * collinear.
+ *
+ * # Safety
+ * Views as documented; `weights` NULL or `src.count` doubles; `out` writable.
+ */
+mf_status mf_similarity_from_points(struct mf_points_view src,
+                                    struct mf_points_view dst,
+                                    const double *weights,
+                                    int32_t with_scale,
+                                    struct mf_similarity *out);
+
+/**
+ * Aligns landmarks `src` onto `dst` ignoring wrong ones (least median of
+ * squares, then a refit on the inliers). Missing landmarks are NaN.
+ * `inlier_flags` (NULL or `src.count` bytes) receives 1 for each landmark
+ * used; `report` may be NULL.
+ *
+ * # Safety
+ * Views as documented; outputs NULL or writable.
+ */
+mf_status mf_similarity_from_landmarks_robust(struct mf_points_view src,
+                                              struct mf_points_view dst,
+                                              int32_t with_scale,
+                                              struct mf_similarity *out,
+                                              uint8_t *inlier_flags,
+                                              struct mf_robust_alignment_report *report);
+
+/**
+ * Checks that landmarks can define a pose: `MF_OK`, or `MF_ERROR_DEGENERATE`
+ * naming the problem (fewer than 3 present, coincident, collinear).
+ *
+ * # Safety
+ * `points` as documented.
+ */
+mf_status mf_landmarks_check(struct mf_points_view points);
+
+/**
+ * Applies a similarity to points: `out[i] = T(in[i])` (`out.count` = `in.count`;
+ * the two may be the same memory).
+ *
+ * # Safety
+ * `transform` valid; views as documented.
+ */
+mf_status mf_similarity_apply(const struct mf_similarity *transform,
+                              struct mf_points_view points,
+                              struct mf_points_buffer out);
+
+/**
+ * Fills `options` with the defaults: point-to-plane, no scale, 100
+ * iterations, no trimming, no distance limit, tolerance 1e-12.
+ *
+ * # Safety
+ * `options` writable.
+ */
+mf_status mf_icp_options_default(struct mf_icp_options *options);
+
+/**
+ * Aligns `source` points onto the surface indexed by `target` with ICP,
+ * starting from `initial` (NULL: identity). The result maps source to target.
+ *
+ * # Safety
+ * Handles and views valid; `options` NULL (defaults) or initialised;
+ * `report` NULL or with `struct_size` set.
+ */
+mf_status mf_icp(struct mf_points_view source,
+                 const struct mf_surface_index *target,
+                 const struct mf_icp_options *options,
+                 const struct mf_similarity *initial,
+                 struct mf_similarity *out,
+                 struct mf_icp_report *report);
+
+/**
+ * Builds a closest-point index over `mesh` (valid, finite; degenerate
+ * triangles allowed). The index copies what it needs.
+ *
+ * # Safety
+ * `mesh` a valid handle; `out` writable.
+ */
+mf_status mf_surface_index_create(const struct mf_mesh *mesh, struct mf_surface_index **out);
+
+/**
+ * Frees a surface index (NULL accepted).
+ *
+ * # Safety
+ * `index` NULL or a live handle.
+ */
+void mf_surface_index_destroy(struct mf_surface_index *index);
+
+/**
+ * The exact closest surface point of every query, computed in parallel.
+ * `max_distance`: only points within it are found (`INFINITY`: no limit;
+ * it prunes the search, so a tight limit is faster); must be positive.
+ *
+ * # Safety
+ * Handles valid; `queries` and the arrays of `out` as documented.
+ */
+mf_status mf_surface_index_closest_points(const struct mf_surface_index *index,
+                                          struct mf_points_view queries,
+                                          double max_distance,
+                                          const struct mf_closest_points_out *out);
+
+/**
+ * Builds a kd-tree over `points` (at least one, all finite).
+ *
+ * # Safety
+ * `points` as documented in `mf_points_view`; `out` writable.
+ */
+mf_status mf_point_index_create(struct mf_points_view points, struct mf_point_index **out);
+
+/**
+ * Frees a point index (NULL accepted).
+ *
+ * # Safety
+ * `index` NULL or a live handle.
+ */
+void mf_point_index_destroy(struct mf_point_index *index);
+
+/**
+ * The `k` nearest indexed points of every query, closest first:
+ * `indices[q * k + j]` and `distances[q * k + j]` (either may be NULL).
+ * Fewer than `k` points in the index: the rest is `UINT32_MAX` / infinity;
+ * a non-finite query gets only those.
+ *
+ * # Safety
+ * `index` valid; arrays writable for `queries.count * k` entries.
+ */
+mf_status mf_point_index_nearest(const struct mf_point_index *index,
+                                 struct mf_points_view queries,
+                                 size_t k,
+                                 uint32_t *indices,
+                                 double *distances);
+
+/**
+ * Unit normals of the indexed points as a cloud (PCA of the `k` nearest
+ * neighbours, `k` ≥ 3), oriented towards `viewpoint[3]` when it is not NULL.
+ *
+ * # Safety
+ * `index` valid; `viewpoint` NULL or 3 doubles; `out` as documented.
+ */
+mf_status mf_point_index_normals(const struct mf_point_index *index,
+                                 size_t k,
+                                 const double *viewpoint,
+                                 struct mf_points_buffer out);
+
+/**
+ * Fills `rules` with the defaults: boundary rejection, 60° normal limit,
+ * 10 mean edges distance limit, no crossing test, no robust weights.
+ *
+ * # Safety
+ * `rules` writable.
+ */
+mf_status mf_correspondence_rules_default(struct mf_correspondence_rules *rules);
+
+/**
+ * For every vertex of `template` (its current positions, with angle-weighted
+ * normals), the correspondence on the scan under `rules` (NULL: defaults):
+ * target points into `targets` (`count` = vertex count; written for
+ * rejected correspondences too, NaN where no closest point was found),
+ * weights (0 when rejected), `MF_CORRESPONDENCE_*` statuses, and counts.
+ * Every output may be NULL.
+ *
+ * # Safety
+ * Handles valid; arrays writable for one entry per template vertex.
+ */
+mf_status mf_find_correspondences(const struct mf_mesh *template_,
+                                  const struct mf_surface_index *scan,
+                                  const struct mf_correspondence_rules *rules,
+                                  struct mf_points_buffer targets,
+                                  double *weights,
+                                  int32_t *statuses,
+                                  struct mf_correspondence_report *report);
+
+/**
+ * Evaluates barycentric locations on a mesh (a template's landmarks given
+ * as triangle + barycentric coordinates): point `i` is
+ * `Σ_k barycentric[3i+k] · vertex(triangles[i][k])`. `out.count` = `count`.
+ *
+ * # Safety
+ * `mesh` valid; `triangles` and `barycentric` hold `count` and `3 count` entries.
+ */
+mf_status mf_mesh_evaluate_barycentric(const struct mf_mesh *mesh,
+                                       const uint32_t *triangles,
+                                       const double *barycentric,
+                                       size_t count,
+                                       struct mf_points_buffer out);
 
 /**
  * The message of the last call made on this thread: empty after a success,

@@ -21,6 +21,8 @@
 #include "morphface.h"
 
 #include <array>
+#include <climits>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <stdexcept>
@@ -237,6 +239,117 @@ public:
 private:
     mf_mesh* h_ = nullptr;
 };
+
+/** One closest-point result. `feature` is MF_FEATURE_NONE when nothing was found. */
+struct ClosestPoint {
+    Point point{};
+    double distance = 0;
+    std::uint32_t triangle = UINT32_MAX;
+    std::array<double, 3> barycentric{};
+    mf_feature feature = MF_FEATURE_NONE;
+    bool on_boundary = false;
+};
+
+/** An exact closest-point index (BVH) over a mesh; immutable, thread-safe to query. */
+class SurfaceIndex {
+public:
+    explicit SurfaceIndex(const Mesh& mesh) { check(mf_surface_index_create(mesh.get(), &h_)); }
+    SurfaceIndex(const SurfaceIndex&) = delete;
+    SurfaceIndex& operator=(const SurfaceIndex&) = delete;
+    SurfaceIndex(SurfaceIndex&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    ~SurfaceIndex() { mf_surface_index_destroy(h_); }
+    const mf_surface_index* get() const noexcept { return h_; }
+
+    /** Closest points of `queries` (any points view), within `max_distance` (INFINITY: no limit). */
+    std::vector<ClosestPoint> closest(const mf_points_view& queries, double max_distance = INFINITY) const {
+        const std::size_t n = queries.count;
+        std::vector<Point> pts(n);
+        std::vector<double> dist(n), bary(3 * n);
+        std::vector<std::uint32_t> tri(n);
+        std::vector<mf_feature> feat(n);
+        std::vector<std::uint8_t> rim(n);
+        mf_closest_points_out out{};
+        out.struct_size = sizeof out;
+        out.points = points_buffer(n ? pts[0].data() : nullptr, n);
+        out.distances = dist.data();
+        out.triangles = tri.data();
+        out.barycentric = bary.data();
+        out.features = feat.data();
+        out.on_boundary = rim.data();
+        check(mf_surface_index_closest_points(h_, queries, max_distance, &out));
+        std::vector<ClosestPoint> r(n);
+        for (std::size_t i = 0; i < n; ++i)
+            r[i] = ClosestPoint{pts[i], dist[i], tri[i], {bary[3 * i], bary[3 * i + 1], bary[3 * i + 2]}, feat[i], rim[i] != 0};
+        return r;
+    }
+    std::vector<ClosestPoint> closest(const std::vector<Point>& queries, double max_distance = INFINITY) const {
+        return closest(points_view(queries), max_distance);
+    }
+
+private:
+    mf_surface_index* h_ = nullptr;
+};
+
+/** A kd-tree over points; immutable, thread-safe to query. */
+class PointIndex {
+public:
+    explicit PointIndex(const mf_points_view& points) { check(mf_point_index_create(points, &h_)); }
+    explicit PointIndex(const std::vector<Point>& points) : PointIndex(points_view(points)) {}
+    PointIndex(const PointIndex&) = delete;
+    PointIndex& operator=(const PointIndex&) = delete;
+    PointIndex(PointIndex&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    ~PointIndex() { mf_point_index_destroy(h_); }
+    const mf_point_index* get() const noexcept { return h_; }
+    /** The k nearest points of each query: indices and distances, k per query, closest first. */
+    void nearest(const mf_points_view& queries, std::size_t k, std::vector<std::uint32_t>& indices,
+                 std::vector<double>& distances) const {
+        indices.resize(queries.count * k);
+        distances.resize(queries.count * k);
+        check(mf_point_index_nearest(h_, queries, k, indices.data(), distances.data()));
+    }
+
+private:
+    mf_point_index* h_ = nullptr;
+};
+
+/** Applies a similarity to one point. */
+inline Point apply(const mf_similarity& t, const Point& p) {
+    Point q{};
+    for (int r = 0; r < 3; ++r)
+        q[r] = t.scale * (t.rotation[3 * r] * p[0] + t.rotation[3 * r + 1] * p[1] + t.rotation[3 * r + 2] * p[2]) +
+               t.translation[r];
+    return q;
+}
+
+/** Umeyama: the similarity (or rigid motion) taking src onto dst. */
+inline mf_similarity similarity_from_points(const mf_points_view& src, const mf_points_view& dst, bool with_scale,
+                                            const double* weights = nullptr) {
+    mf_similarity t{};
+    check(mf_similarity_from_points(src, dst, weights, with_scale ? 1 : 0, &t));
+    return t;
+}
+
+/** Landmark alignment robust to wrong landmarks; `inliers` receives one flag per landmark. */
+inline mf_similarity similarity_from_landmarks(const std::vector<Point>& src, const std::vector<Point>& dst,
+                                               bool with_scale, std::vector<std::uint8_t>* inliers = nullptr) {
+    mf_similarity t{};
+    std::vector<std::uint8_t> flags(src.size());
+    check(mf_similarity_from_landmarks_robust(points_view(src), points_view(dst), with_scale ? 1 : 0, &t, flags.data(),
+                                              nullptr));
+    if (inliers) *inliers = flags;
+    return t;
+}
+
+/** ICP of `source` onto a surface; `options` nullptr means defaults. */
+inline mf_similarity icp(const mf_points_view& source, const SurfaceIndex& target, const mf_icp_options* options = nullptr,
+                         const mf_similarity* initial = nullptr, mf_icp_report* report = nullptr) {
+    mf_similarity t{};
+    mf_icp_report r{};
+    r.struct_size = sizeof r;
+    check(mf_icp(source, target.get(), options, initial, &t, &r));
+    if (report) *report = r;
+    return t;
+}
 
 /** Landmarks from a file (text x y z, .pp, .lm3, .bnd); missing ones are NaN. */
 inline std::vector<Point> load_landmarks(const std::string& path) {

@@ -123,3 +123,40 @@ Vectors angle_weighted_vertex_normals(const PlainMesh& m) {
     return out;
 }
 }  // namespace cgal_ref
+
+#include <CGAL/AABB_traits.h>
+#include <CGAL/AABB_tree.h>
+#include <CGAL/AABB_triangle_primitive.h>
+
+namespace cgal_ref {
+using Triangle = K::Triangle_3;
+using TriIt = std::vector<Triangle>::const_iterator;
+using Primitive = CGAL::AABB_triangle_primitive<K, TriIt>;
+using Tree = CGAL::AABB_tree<CGAL::AABB_traits<K, Primitive>>;
+
+struct AabbTree::Impl {
+    std::vector<Triangle> triangles;
+    std::unique_ptr<Tree> tree;
+};
+
+AabbTree::AabbTree(const PlainMesh& m) : impl_(std::make_unique<Impl>()) {
+    for (const auto& t : m.triangles) {
+        auto p = [&](int k) { return Point(m.vertices[t[k]][0], m.vertices[t[k]][1], m.vertices[t[k]][2]); };
+        impl_->triangles.emplace_back(p(0), p(1), p(2));
+    }
+    impl_->tree = std::make_unique<Tree>(impl_->triangles.begin(), impl_->triangles.end());
+    impl_->tree->accelerate_distance_queries();
+}
+AabbTree::~AabbTree() = default;
+
+Closest AabbTree::closest(const std::array<double, 3>& q) const {
+    const Point p(q[0], q[1], q[2]);
+    const auto [point, primitive] = impl_->tree->closest_point_and_primitive(p);
+    const auto face = static_cast<std::size_t>(primitive - impl_->triangles.begin());
+    return {{point.x(), point.y(), point.z()}, std::sqrt(CGAL::squared_distance(p, point)), face};
+}
+
+double AabbTree::distance_to_face(const std::array<double, 3>& q, std::size_t face) const {
+    return std::sqrt(CGAL::squared_distance(Point(q[0], q[1], q[2]), impl_->triangles[face]));
+}
+}  // namespace cgal_ref

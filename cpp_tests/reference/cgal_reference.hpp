@@ -17,3 +17,26 @@ Vectors face_normals(const PlainMesh& m);                      // PMP::compute_f
 Vectors pmp_vertex_normals(const PlainMesh& m);                // PMP::compute_vertex_normals (CGAL's own weighting)
 Vectors angle_weighted_vertex_normals(const PlainMesh& m);     // Σ angle · unit face normal over the CGAL fan
 }  // namespace cgal_ref
+
+#include <memory>
+
+namespace cgal_ref {
+struct Closest {
+    std::array<double, 3> point;
+    double distance;
+    std::size_t face;
+};
+// CGAL's AABB_tree over the mesh's triangles (a soup: any mesh works), with
+// accelerate_distance_queries(). Queries are const and thread-safe.
+class AabbTree {
+public:
+    explicit AabbTree(const PlainMesh& m);
+    ~AabbTree();
+    Closest closest(const std::array<double, 3>& q) const;  // closest_point_and_primitive
+    double distance_to_face(const std::array<double, 3>& q, std::size_t face) const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+}  // namespace cgal_ref

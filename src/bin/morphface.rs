@@ -50,6 +50,20 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// For each query point (one `x y z` per line), the closest point of the
+    /// mesh surface: one output line `x y z distance face_id` (face_id is the
+    /// triangle index in the mesh as read; `nan nan nan nan -1` for a
+    /// non-finite query).
+    ///
+    /// Example: morphface closest --mesh scan.ply --points template_vertices.txt --out closest.txt
+    Closest {
+        #[arg(long)]
+        mesh: PathBuf,
+        #[arg(long)]
+        points: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Converts between mesh formats (by extension). The input may also be an
     /// ICT-style .npz archive, whose neutral face is read.
     ///
@@ -85,6 +99,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Inspect { mesh, json } => inspect(&mesh, json),
         Command::Laplacian { mesh, kind, out } => write_laplacian(&mesh, kind, &out),
+        Command::Closest { mesh, points, out } => closest(&mesh, &points, &out),
         Command::Convert {
             input,
             output,
@@ -343,5 +358,38 @@ fn convert(
         (Some(_), None) => return Err("--landmark-indices needs an .npz input".into()),
         _ => {}
     }
+    Ok(())
+}
+
+fn closest(mesh_path: &Path, points: &Path, out: &Path) -> Result<()> {
+    let mesh = load(mesh_path)?;
+    let index = morphface::spatial::SurfaceIndex::new(&mesh).map_err(|e| format!("{}: {e}", mesh_path.display()))?;
+    let queries = io::landmarks::read_landmarks_from(
+        std::io::BufReader::new(std::fs::File::open(points).map_err(|e| format!("{}: {e}", points.display()))?),
+        io::landmarks::LandmarkFormat::Text,
+    )
+    .map_err(|e| format!("{}: {e}", points.display()))?;
+    let hits = index.closest_points(&queries.points, f64::INFINITY);
+    io::write_atomically(out, |w| {
+        let e = |r: std::io::Result<()>| {
+            r.map_err(|source| io::IoError::Os {
+                path: out.to_path_buf(),
+                source,
+            })
+        };
+        for h in &hits {
+            match h {
+                Some(h) => e(writeln!(
+                    w,
+                    "{} {} {} {} {}",
+                    h.point.x, h.point.y, h.point.z, h.distance, h.triangle
+                ))?,
+                None => e(writeln!(w, "nan nan nan nan -1"))?,
+            }
+        }
+        Ok(())
+    })
+    .map_err(|e| e.to_string())?;
+    eprintln!("wrote {} closest points to {}", hits.len(), out.display());
     Ok(())
 }

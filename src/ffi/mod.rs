@@ -18,6 +18,8 @@
 
 pub mod landmarks;
 pub mod mesh;
+pub mod rigid;
+pub mod spatial;
 pub mod status;
 pub mod version;
 pub mod views;
