@@ -39,7 +39,8 @@ impl From<&Similarity> for mf_similarity {
 fn similarity_from(s: &mf_similarity) -> Result<Similarity, FfiError> {
     let m = Matrix3::from_row_slice(&s.rotation);
     let orthogonal = (m.transpose() * m - Matrix3::identity()).norm() < 1e-6 && m.determinant() > 0.0;
-    if !orthogonal || !(s.scale > 0.0 && s.scale.is_finite()) || !s.translation.iter().all(|x| x.is_finite()) {
+    let valid = orthogonal && s.scale > 0.0 && s.scale.is_finite() && s.translation.iter().all(|x| x.is_finite());
+    if !valid {
         return Err(FfiError::invalid(
             "the similarity needs a proper rotation, a positive scale and a finite translation",
         ));
