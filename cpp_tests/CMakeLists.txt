@@ -47,6 +47,7 @@ target_link_libraries(test_io_round_trip PRIVATE openmesh_reference)
 morphface_test(test_spatial_references test_spatial_references.cpp)
 target_link_libraries(test_spatial_references PRIVATE cgal_reference pcl_reference)
 morphface_test(test_c_api test_c_api.cpp)
+morphface_test(test_c_api_spatial test_c_api_spatial.cpp)
 morphface_test(test_adapters test_adapters.cpp)
 target_include_directories(test_adapters PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(test_adapters PRIVATE Eigen3::Eigen opencv_core ${PCL_LIBRARIES})
@@ -68,3 +69,7 @@ target_link_libraries(readme_quick_start PRIVATE MorphFace::morphface ${PCL_LIBR
 add_test(NAME readme_quick_start
          COMMAND sh -c "cp '${MORPHFACE_SOURCE_DIR}/data/template/ict_neutral.ply' scan.ply && '$<TARGET_FILE:readme_quick_start>'"
          WORKING_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}")
+
+add_executable(bench_spatial bench_spatial.cpp)
+target_compile_definitions(bench_spatial PRIVATE MORPHFACE_SOURCE_DIR="${MORPHFACE_SOURCE_DIR}")
+target_link_libraries(bench_spatial PRIVATE MorphFace::morphface cgal_reference pcl_reference)

@@ -83,7 +83,7 @@ impl Default for CorrespondenceRules {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Status {
     Accepted,
-    /// Nothing within the distance limit (or a non-finite source point).
+    /// No target at all: a non-finite source point.
     NoTarget,
     Boundary,
     Normal,
@@ -151,6 +151,13 @@ pub fn find(
                 let (point, normal, distance, on_boundary, oriented) = match target {
                     Target::Surface(s) => match s.closest_point_within(p, limit) {
                         Some(hit) => (hit.point, s.normal_at(&hit), hit.distance, s.is_on_boundary(&hit), true),
+                        // The limit prunes the search: nothing within it is a distance rejection.
+                        None if limit.is_finite() && p.iter().all(|x| x.is_finite()) => {
+                            return Correspondence {
+                                status: Status::Distance,
+                                ..none
+                            };
+                        }
                         None => return none,
                     },
                     Target::Cloud {
@@ -238,9 +245,10 @@ mod tests {
             Point3::new(2.0, 2.0, 0.5),  // accepted
             Point3::new(-1.0, 2.0, 0.1), // nearest is on the boundary edge x = 0
             Point3::new(2.0, 2.0, 30.0), // too far
-            Point3::new(1.5, 1.5, 0.2),  // normal flipped
+            Point3::new(f64::NAN, 0.0, 0.0),
+            Point3::new(1.5, 1.5, 0.2), // normal flipped
         ];
-        let normals = vec![up, up, up, -up];
+        let normals = vec![up, up, up, up, -up];
         let rules = CorrespondenceRules {
             max_distance: Some(DistanceLimit::Absolute(5.0)),
             robust: Some(RobustWeight::Welsch { scale: 1.0 }),
@@ -249,11 +257,17 @@ mod tests {
         let (c, r) = find(&source, &normals, &Target::Surface(&index), &rules, 1.0, None);
         assert_eq!(
             c.iter().map(|c| c.status).collect::<Vec<_>>(),
-            vec![Status::Accepted, Status::Boundary, Status::NoTarget, Status::Normal]
+            vec![
+                Status::Accepted,
+                Status::Boundary,
+                Status::Distance,
+                Status::NoTarget,
+                Status::Normal
+            ]
         );
         assert!((c[0].weight - (-0.125f64).exp()).abs() < 1e-12);
         assert_eq!(r.accepted, 1);
-        assert_eq!((r.boundary, r.no_target, r.normal), (1, 1, 1));
+        assert_eq!((r.boundary, r.distance, r.no_target, r.normal), (1, 1, 1, 1));
         // Switched off, the same points are accepted.
         let lenient = CorrespondenceRules {
             reject_boundary: false,
@@ -262,7 +276,7 @@ mod tests {
             ..rules
         };
         let (_, r) = find(&source, &normals, &Target::Surface(&index), &lenient, 1.0, None);
-        assert_eq!(r.accepted, 4);
+        assert_eq!(r.accepted, 4, "all but the NaN point");
     }
 
     #[test]
