@@ -22,9 +22,13 @@
 
 pub mod ffi;
 pub mod io;
+pub mod linalg;
 pub mod mesh;
+pub mod model;
 pub mod parallel;
+pub mod register;
 pub mod rigid;
 pub mod spatial;
+pub mod synth;
 
 pub use mesh::{MeshError, TriMesh};

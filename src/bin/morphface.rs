@@ -64,6 +64,37 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Simulates a range scan of an ICT face with known ground truth: writes
+    /// scan.ply, landmarks.txt (68, iBUG order, noisy), truth.ply (the true
+    /// face in template topology, scan frame and units) and visible.txt (the
+    /// template vertices the scanner saw, one index per line).
+    ///
+    /// Example: morphface synth --model ict_face_only.npz --out case1 --expression happy --views 2 --occluder hand
+    Synth {
+        /// The ICT model archive (ict_face_only.npz).
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "neutral")]
+        expression: String,
+        /// 1: frontal; 2: two views at ±35°.
+        #[arg(long, default_value_t = 1)]
+        views: usize,
+        #[arg(long, default_value = "mm")]
+        unit: String,
+        /// hand, glasses, eye-sphere, hair (repeatable).
+        #[arg(long)]
+        occluder: Vec<String>,
+        #[arg(long, default_value_t = 0.0)]
+        outliers: f64,
+        #[arg(long, default_value_t = 2.0)]
+        landmark_noise_mm: f64,
+        #[arg(long)]
+        crop_mm: Option<f64>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Converts between mesh formats (by extension). The input may also be an
     /// ICT-style .npz archive, whose neutral face is read.
     ///
@@ -100,6 +131,9 @@ fn main() -> ExitCode {
         Command::Inspect { mesh, json } => inspect(&mesh, json),
         Command::Laplacian { mesh, kind, out } => write_laplacian(&mesh, kind, &out),
         Command::Closest { mesh, points, out } => closest(&mesh, &points, &out),
+        Command::Synth { model, out, expression, views, unit, occluder, outliers, landmark_noise_mm, crop_mm, seed } => {
+            synth(&model, &out, &expression, views, &unit, &occluder, outliers, landmark_noise_mm, crop_mm, seed)
+        }
         Command::Convert {
             input,
             output,
@@ -391,5 +425,88 @@ fn closest(mesh_path: &Path, points: &Path, out: &Path) -> Result<()> {
     })
     .map_err(|e| e.to_string())?;
     eprintln!("wrote {} closest points to {}", hits.len(), out.display());
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn synth(
+    model_path: &Path,
+    out: &Path,
+    expression: &str,
+    views: usize,
+    unit: &str,
+    occluders: &[String],
+    outliers: f64,
+    landmark_noise_mm: f64,
+    crop_mm: Option<f64>,
+    seed: u64,
+) -> Result<()> {
+    use morphface::model::ict::{Expression, IctModel};
+    use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
+    let expression = Expression::ALL
+        .into_iter()
+        .find(|e| e.name() == expression)
+        .ok_or_else(|| format!("unknown expression '{expression}' (neutral, happy, sad, surprise, anger, disgust, fear)"))?;
+    let unit = match unit {
+        "mm" => Unit::Millimetres,
+        "cm" => Unit::Centimetres,
+        "m" => Unit::Metres,
+        u => return Err(format!("unknown unit '{u}' (mm, cm, m)")),
+    };
+    let occluders = occluders
+        .iter()
+        .map(|o| match o.as_str() {
+            "hand" => Ok(Occluder::Hand),
+            "glasses" => Ok(Occluder::Glasses),
+            "eye-sphere" => Ok(Occluder::EyeSphere),
+            "hair" => Ok(Occluder::Hair),
+            o => Err(format!("unknown occluder '{o}' (hand, glasses, eye-sphere, hair)")),
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let views_deg = match views {
+        1 => vec![0.0],
+        2 => vec![-35.0, 35.0],
+        v => return Err(format!("--views must be 1 or 2, got {v}")),
+    };
+    let model = IctModel::load(model_path).map_err(|e| e.to_string())?;
+    // A reproducible identity from the seed.
+    let identity: Vec<f64> = (0..model.identity.len())
+        .map(|k| {
+            let x = ((seed.wrapping_mul(6364136223846793005).wrapping_add(k as u64 * 1442695040888963407)) >> 11) as f64
+                / (1u64 << 53) as f64;
+            (x - 0.5) * 2.0 * if k < 20 { 1.2 } else { 0.5 }
+        })
+        .collect();
+    let spec = ScanSpec {
+        identity,
+        expression,
+        views_deg,
+        unit,
+        occluders,
+        outlier_fraction: outliers,
+        landmark_noise_mm,
+        crop_radius_mm: crop_mm,
+        rotation_deg: [5.0, -8.0, 3.0],
+        translation_mm: [10.0, -20.0, 400.0],
+        seed,
+        ..Default::default()
+    };
+    let s = simulate(&model, &spec);
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    io::write_mesh(out.join("scan.ply"), &s.scan, WriteOptions::default()).map_err(|e| e.to_string())?;
+    let truth = TriMesh::new(s.truth.clone(), model.neutral.triangles.clone());
+    io::write_mesh(out.join("truth.ply"), &truth, WriteOptions::default()).map_err(|e| e.to_string())?;
+    io::landmarks::write_landmarks_text(out.join("landmarks.txt"), &s.landmarks).map_err(|e| e.to_string())?;
+    let visible: String = s.visible.iter().enumerate().filter(|(_, v)| **v).map(|(i, _)| format!("{i}\n")).collect();
+    std::fs::write(out.join("visible.txt"), visible).map_err(|e| e.to_string())?;
+    eprintln!(
+        "{}: {} vertices, {} triangles; {} of {} template vertices visible; IOD {:.4}",
+        out.display(),
+        s.scan.vertex_count(),
+        s.scan.triangle_count(),
+        s.visible.iter().filter(|v| **v).count(),
+        s.visible.len(),
+        s.iod
+    );
     Ok(())
 }

@@ -52,6 +52,46 @@ pub fn read_array(path: &Path, name: &str) -> Result<Array, IoError> {
     Ok(Array { shape, data })
 }
 
+/// Reads a 1-D array of fixed-width unicode strings (`<U16` and the like).
+pub fn read_strings(path: &Path, name: &str) -> Result<Vec<String>, IoError> {
+    use std::io::Read;
+    let os = |source: std::io::Error| IoError::Os { path: path.to_path_buf(), source };
+    let malformed = |message: String| IoError::malformed("NPZ", format!("{}:{name}", path.display()), message);
+    let file = std::fs::File::open(path).map_err(os)?;
+    let mut archive = zip::ZipArchive::new(std::io::BufReader::new(file))
+        .map_err(|e| malformed(format!("not a zip archive: {e}")))?;
+    let mut entry = archive.by_name(&format!("{name}.npy")).map_err(|_| malformed("no such array".into()))?;
+    let mut bytes = Vec::new();
+    entry.read_to_end(&mut bytes).map_err(os)?;
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(malformed("not a .npy array".into()));
+    }
+    let (header_len, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        _ if bytes.len() >= 12 => (u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize, 12),
+        _ => return Err(malformed("truncated header".into())),
+    };
+    let header = std::str::from_utf8(bytes.get(start..start + header_len).ok_or_else(|| malformed("truncated header".into()))?)
+        .map_err(|_| malformed("header is not text".into()))?;
+    let descr = header.split("'descr':").nth(1).and_then(|r| r.split('\'').nth(1)).unwrap_or("");
+    let width: usize = descr
+        .strip_prefix("<U")
+        .and_then(|w| w.parse().ok())
+        .ok_or_else(|| malformed(format!("dtype {descr} is not a little-endian unicode string")))?;
+    let data = &bytes[start + header_len..];
+    Ok(data
+        .chunks_exact(4 * width)
+        .map(|chunk| {
+            chunk
+                .chunks_exact(4)
+                .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+                .take_while(|&c| c != 0)
+                .filter_map(char::from_u32)
+                .collect()
+        })
+        .collect())
+}
+
 fn indices(array: &Array, name: &str, bound: usize) -> Result<Vec<u32>, IoError> {
     array
         .data

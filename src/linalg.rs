@@ -1,0 +1,165 @@
+//! Sparse symmetric positive-definite solves: one symbolic analysis (AMD
+//! ordering, supernodal structure) per sparsity pattern, then as many
+//! numeric refactorisations and multi-right-hand-side solves as the
+//! registration's iterations need. faer does the work, always sequentially
+//! (its parallel sparse kernels were slower on systems of this size here,
+//! and the library never touches faer's process-wide settings); matrices
+//! stay in sprs.
+
+use dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+use sprs::CsMat;
+
+/// Why a solve failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    #[error("the system matrix is not positive definite (numerically singular); a term that pins every unknown is missing")]
+    NotPositiveDefinite,
+    #[error("the system matrix's sparsity pattern changed since the analysis")]
+    PatternChanged,
+    #[error("sparse analysis failed: {0}")]
+    Analysis(String),
+}
+
+/// A Cholesky factorisation `A = L Lᵀ` that can be refreshed with new values
+/// on the same pattern.
+pub struct SpdSolver {
+    n: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    lower_values: Vec<f64>,
+    symbolic: SymbolicCholesky<usize>,
+    factor: Vec<f64>,
+    factorised: bool,
+}
+
+/// The lower triangle of a symmetric CSR matrix as CSC arrays (CSR of a
+/// symmetric matrix read as CSC is the same matrix; keep rows ≥ column).
+fn lower_triangle(a: &CsMat<f64>) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+    let n = a.rows();
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    let mut row_idx = Vec::new();
+    let mut values = Vec::new();
+    col_ptr.push(0);
+    for (j, row) in a.outer_iterator().enumerate() {
+        for (i, &v) in row.iter() {
+            if i >= j {
+                row_idx.push(i);
+                values.push(v);
+            }
+        }
+        col_ptr.push(row_idx.len());
+    }
+    (col_ptr, row_idx, values)
+}
+
+impl SpdSolver {
+    /// Analyses the pattern of the symmetric matrix `a` (CSR, full or
+    /// lower; sorted indices) and factorises it.
+    pub fn new(a: &CsMat<f64>) -> Result<SpdSolver, SolveError> {
+        assert_eq!(a.rows(), a.cols(), "square matrix");
+        let n = a.rows();
+        let (col_ptr, row_idx, lower_values) = lower_triangle(&a.to_csr());
+        let sym = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+        let symbolic = factorize_symbolic_cholesky(sym, Side::Lower, SymmetricOrdering::Amd, CholeskySymbolicParams::default())
+            .map_err(|e| SolveError::Analysis(format!("{e:?}")))?;
+        let factor = vec![0.0; symbolic.len_val()];
+        let mut s = SpdSolver { n, col_ptr, row_idx, lower_values, symbolic, factor, factorised: false };
+        s.factorise()?;
+        Ok(s)
+    }
+
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// Refactorises with the values of `a`, whose pattern must be the one analysed.
+    pub fn refactorise(&mut self, a: &CsMat<f64>) -> Result<(), SolveError> {
+        let (col_ptr, row_idx, values) = lower_triangle(&a.to_csr());
+        if col_ptr != self.col_ptr || row_idx != self.row_idx {
+            return Err(SolveError::PatternChanged);
+        }
+        self.lower_values = values;
+        self.factorise()
+    }
+
+    fn factorise(&mut self) -> Result<(), SolveError> {
+        self.factorised = false;
+        let sym = SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx);
+        let a = SparseColMatRef::new(sym, &self.lower_values);
+        let req = self.symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
+        let mut buf = MemBuffer::new(req);
+        self.symbolic
+            .factorize_numeric_llt(
+                &mut self.factor,
+                a,
+                Side::Lower,
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut buf),
+                Default::default(),
+            )
+            .map_err(|_| SolveError::NotPositiveDefinite)?;
+        if !self.factor.iter().all(|x| x.is_finite()) {
+            return Err(SolveError::NotPositiveDefinite);
+        }
+        self.factorised = true;
+        Ok(())
+    }
+
+    /// Solves `A X = B` in place for `k` right-hand sides stored column after
+    /// column in `rhs` (length `n k`).
+    pub fn solve_in_place(&self, rhs: &mut [f64], k: usize) {
+        assert!(self.factorised, "solve after a failed factorisation");
+        assert_eq!(rhs.len(), self.n * k, "n × k right-hand sides");
+        let llt = LltRef::new(&self.symbolic, &self.factor);
+        let req = self.symbolic.solve_in_place_scratch::<f64>(k, Par::Seq);
+        let mut buf = MemBuffer::new(req);
+        let b = MatMut::from_column_major_slice_mut(rhs, self.n, k);
+        llt.solve_in_place_with_conj(Conj::No, b, Par::Seq, MemStack::new(&mut buf));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sprs::TriMat;
+
+    #[test]
+    fn solves_a_laplacian_system_and_refactorises() {
+        // A = L_uniformᵀ L + diag(w) on a grid: the registration's shape.
+        let m = crate::mesh::test_meshes::grid(12, |_, _| 0.0);
+        let l = crate::mesh::laplacian::laplacian(&m, crate::mesh::laplacian::LaplacianKind::Uniform).unwrap();
+        let lt = l.transpose_view().to_csr();
+        let n = m.vertex_count();
+        let mut d = TriMat::new((n, n));
+        for i in 0..n {
+            d.add_triplet(i, i, if i % 7 == 0 { 2.0 } else { 0.0 });
+        }
+        let d: CsMat<f64> = d.to_csr();
+        let a = &(&lt * &l) + &d;
+        let mut solver = SpdSolver::new(&a).unwrap();
+        let x_true: Vec<f64> = (0..2 * n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut b: Vec<f64> = Vec::new();
+        for c in 0..2 {
+            let xc = &x_true[c * n..(c + 1) * n];
+            b.extend(a.outer_iterator().map(|row| row.iter().map(|(j, v)| v * xc[j]).sum::<f64>()));
+        }
+        solver.solve_in_place(&mut b, 2);
+        let err = b.iter().zip(&x_true).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-8, "{err}");
+        // Same pattern, new values (zero-weight diagonal entries stay present).
+        let a2 = &a + &a;
+        solver.refactorise(&a2).unwrap();
+        let mut b2: Vec<f64> = a2.outer_iterator().map(|row| row.iter().map(|(j, v)| v * x_true[j]).sum::<f64>()).collect();
+        solver.solve_in_place(&mut b2, 1);
+        assert!(b2.iter().zip(&x_true).all(|(a, b)| (a - b).abs() < 1e-8));
+        // Without the diagonal the Laplacian system is singular.
+        assert!(matches!(SpdSolver::new(&(&lt * &l)), Err(SolveError::NotPositiveDefinite)));
+    }
+}

@@ -1,0 +1,462 @@
+//! Non-rigid registration of a face template onto a raw scan (Chu, Romdhani
+//! and Chen, section 3).
+//!
+//! 1. **Alignment**: a similarity from the landmarks, robust to wrong ones
+//!    (the scan may be in mm, cm or m, in any pose).
+//! 2. **Cleaning**: scan parts far from the aligned template (shoulders,
+//!    clothes, stray pieces) and small components are dropped.
+//! 3. **Fitting**, method [`Method::Laplacian`]: per coordinate, the unknowns
+//!    are the template vertices `v` and one auxiliary normal column `n̄` per
+//!    triangle; the energy
+//!    `α ē² ‖D [v; n̄]‖² + Σ wᵢ ‖vᵢ − cᵢ‖² + β ‖n̄ − ñ‖² + Σ γ ‖v_l − L_l‖² + constraints`
+//!    is quadratic (eq. 7-10): `D` is the difference of deformation
+//!    gradients across edges ([`crate::mesh::deformation`]), `cᵢ` the
+//!    accepted closest points, `ñ` the normals of the previous iterate.
+//!    Gauss-Newton iterations refresh `cᵢ` and `ñ` and solve; the stiffness
+//!    `α` decreases stage by stage. The system is the same for x, y and z:
+//!    one sparse Cholesky factor, three right-hand sides, the symbolic
+//!    analysis done once per registration.
+//! 4. **Constraints** (each optional): the neck boundary held on the plane
+//!    fitted after alignment, the back of the head held to the aligned
+//!    template where the scan has no data, and the inner-lip boundary
+//!    matched to the scan's mouth curve.
+
+pub mod template;
+
+pub use template::{Regions, Template, TemplateError};
+
+use crate::linalg::{SolveError, SpdSolver};
+use crate::mesh::deformation::{DeformationGradient, NormalColumn, deformation_smoothness, normal_column};
+use crate::mesh::geometry::{NormalWeighting, mean_edge_length, vertex_normals};
+use crate::mesh::topology::{Edges, connected_components};
+use crate::mesh::{MeshError, TriMesh};
+use crate::rigid::{RigidError, Similarity, align_landmarks_robust};
+use crate::spatial::SurfaceIndex;
+use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, RobustWeight, Status, Target};
+use nalgebra::{Point3, Vector3};
+use serde::Serialize;
+use sprs::{CsMat, TriMat};
+use std::time::Instant;
+
+/// The fitting method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Method {
+    /// The paper's: smoothness of the deformation gradients with auxiliary normals.
+    Laplacian,
+}
+
+/// Registration settings. The defaults suit face scans of any unit.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RegistrationOptions {
+    pub method: Method,
+    /// Stiffness α of each stage, decreasing.
+    pub stiffness: Vec<f64>,
+    /// Gauss-Newton iterations per stage (fewer when the mesh stops moving).
+    pub iterations_per_stage: usize,
+    /// Landmark weight γ at the first and the last stage (geometric in between).
+    pub landmark_weight: [f64; 2],
+    /// Weight β tying the auxiliary normals to the previous iterate's.
+    pub normal_weight: f64,
+    /// Correspondence rules; the distance limit shrinks from `distance_limit[0]`
+    /// to `distance_limit[1]` mean template edges over the stages.
+    pub rules: CorrespondenceRules,
+    pub distance_limit: [f64; 2],
+    /// Robust (Geman-McClure) weights with this scale, in mean template edges; 0: off.
+    pub robust_scale: f64,
+    /// Drop scan parts farther than this fraction of the IOD from the aligned template.
+    pub clean_distance_iod: Option<f64>,
+    pub neck_plane: bool,
+    pub back_shell: bool,
+    pub mouth_curve: bool,
+    /// Weights of the three constraints.
+    pub constraint_weight: f64,
+}
+
+impl Default for RegistrationOptions {
+    fn default() -> Self {
+        RegistrationOptions {
+            method: Method::Laplacian,
+            stiffness: vec![100.0, 30.0, 10.0, 3.0, 1.0],
+            iterations_per_stage: 3,
+            landmark_weight: [5.0, 0.2],
+            normal_weight: 1.0,
+            rules: CorrespondenceRules::default(),
+            distance_limit: [10.0, 4.0],
+            robust_scale: 2.0,
+            clean_distance_iod: Some(0.35),
+            neck_plane: true,
+            back_shell: true,
+            mouth_curve: true,
+            constraint_weight: 1.0,
+        }
+    }
+}
+
+/// Why a registration failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RegisterError {
+    #[error("scan: {0}")]
+    Scan(MeshError),
+    #[error("template: {0}")]
+    Template(MeshError),
+    #[error("landmarks: {0}")]
+    Landmarks(#[from] RigidError),
+    #[error("expected one scan landmark per template landmark ({template}), got {scan}")]
+    LandmarkCount { template: usize, scan: usize },
+    #[error("the linear system failed: {0}")]
+    Solve(#[from] SolveError),
+    #[error("no scan point corresponds to the template after alignment: the scan does not overlap the face")]
+    NoOverlap,
+    #[error("the registration diverged (non-finite vertices at stage {stage})")]
+    Diverged { stage: usize },
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// One Gauss-Newton iteration.
+#[derive(Clone, Debug, Serialize)]
+pub struct IterationLog {
+    pub stage: usize,
+    pub stiffness: f64,
+    pub accepted: usize,
+    pub mean_distance: f64,
+    pub max_move: f64,
+}
+
+/// Where the time went, in seconds.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Timings {
+    pub alignment: f64,
+    pub cleaning: f64,
+    pub setup: f64,
+    pub correspondences: f64,
+    pub factorisation: f64,
+    pub solves: f64,
+    pub total: f64,
+}
+
+/// Quality metrics (the paper's table), in scan units and % of the IOD.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Metrics {
+    /// Inter-ocular distance used for the percentages (scan landmarks, else the result).
+    pub iod: f64,
+    /// Mean distance of the result's landmark vertices to the scan landmarks.
+    pub feature_point_error: f64,
+    pub feature_point_error_percent_iod: f64,
+    /// Mean and median distance of the corresponded vertices to the scan surface.
+    pub point_to_surface_mean: f64,
+    pub point_to_surface_median: f64,
+    pub point_to_surface_percent_iod: f64,
+    pub corresponded: usize,
+}
+
+/// The result: the template in correspondence with the scan.
+pub struct Registration {
+    /// Template topology, scan frame and units.
+    pub mesh: TriMesh,
+    /// `v_corresp`: vertices with a valid correspondence at the end (section 5.2).
+    pub corresponded: Vec<bool>,
+    /// Per vertex, the distance to the scan surface (scan units).
+    pub distances: Vec<f64>,
+    /// The similarity that took the template onto the scan.
+    pub alignment: Similarity,
+    pub landmark_inliers: Vec<bool>,
+    pub scan_vertices_removed: usize,
+    pub metrics: Metrics,
+    pub log: Vec<IterationLog>,
+    pub timings: Timings,
+}
+
+/// The inner-lip curve of a scan from landmarks 60-67 (closed polyline,
+/// Catmull-Rom refined): `None` when any of them is missing.
+pub fn mouth_curve_from_landmarks(landmarks: &[Point3<f64>]) -> Option<Vec<Point3<f64>>> {
+    let ring: Vec<Point3<f64>> = (60..68).map(|i| landmarks.get(i).copied()).collect::<Option<_>>()?;
+    if !ring.iter().all(|p| p.iter().all(|x| x.is_finite())) {
+        return None;
+    }
+    let n = ring.len();
+    let mut out = Vec::new();
+    for i in 0..n {
+        let (p0, p1, p2, p3) = (ring[(i + n - 1) % n], ring[i], ring[(i + 1) % n], ring[(i + 2) % n]);
+        for k in 0..8 {
+            let t = k as f64 / 8.0;
+            let (t2, t3) = (t * t, t * t * t);
+            let c = p1.coords * 2.0
+                + (p2 - p0) * t
+                + (p0.coords * 2.0 - p1.coords * 5.0 + p2.coords * 4.0 - p3.coords) * t2
+                + (p1.coords * 3.0 - p0.coords - p2.coords * 3.0 + p3.coords) * t3;
+            out.push(Point3::from(c * 0.5));
+        }
+    }
+    Some(out)
+}
+
+/// The point of a closed polyline on the plane through `p` with normal
+/// `n`, nearest `p` (`None` when the plane misses the curve).
+fn curve_plane_point(curve: &[Point3<f64>], p: &Point3<f64>, n: &Vector3<f64>) -> Option<Point3<f64>> {
+    let mut best: Option<(f64, Point3<f64>)> = None;
+    for i in 0..curve.len() {
+        let (a, b) = (curve[i], curve[(i + 1) % curve.len()]);
+        let (da, db) = ((a - p).dot(n), (b - p).dot(n));
+        if da * db <= 0.0 && da != db {
+            let q = a + (b - a) * (da / (da - db));
+            let d = (q - p).norm();
+            if best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, q));
+            }
+        }
+    }
+    best.map(|(_, q)| q)
+}
+
+/// Removes scan vertices farther than `limit` from the aligned template and
+/// components smaller than 1% of the largest; returns how many were removed.
+fn clean_scan(scan: &mut TriMesh, template: &SurfaceIndex, limit: f64) -> usize {
+    let before = scan.vertex_count();
+    let hits = template.closest_points(&scan.positions, limit);
+    let keep: Vec<bool> = hits.iter().map(|h| h.is_some()).collect();
+    scan.retain_vertices(&keep);
+    let c = connected_components(scan);
+    if let Some(&largest) = c.triangle_counts.first() {
+        let keep: Vec<bool> =
+            c.vertex_component.iter().map(|&k| c.triangle_counts[k as usize] * 100 >= largest && c.triangle_counts[k as usize] > 0).collect();
+        scan.retain_vertices(&keep);
+    }
+    before - scan.vertex_count()
+}
+
+/// Registers `template` onto `scan` given the scan's landmarks in the
+/// template's landmark order (NaN for missing ones; at least 3 present,
+/// not collinear).
+pub fn register(
+    template: &Template,
+    scan: &TriMesh,
+    scan_landmarks: &[Point3<f64>],
+    options: &RegistrationOptions,
+) -> Result<Registration, RegisterError> {
+    let t_start = Instant::now();
+    let mut timings = Timings::default();
+    scan.validate().map_err(RegisterError::Scan)?;
+    template.mesh.validate().map_err(RegisterError::Template)?;
+    if scan_landmarks.len() != template.landmarks.len() {
+        return Err(RegisterError::LandmarkCount { template: template.landmarks.len(), scan: scan_landmarks.len() });
+    }
+    if options.stiffness.is_empty() || options.stiffness.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
+        return Err(RegisterError::Invalid("the stiffness schedule needs positive values".into()));
+    }
+    // 1. Similarity from the landmarks the template has.
+    let src = template.landmark_points(&template.mesh.positions);
+    let a = align_landmarks_robust(&src, scan_landmarks, true)?;
+    let alignment = a.transform;
+    let mut aligned = template.mesh.clone();
+    aligned.positions.iter_mut().for_each(|p| *p = alignment.apply(p));
+    let rigid = aligned.positions.clone();
+    let edge = mean_edge_length(&aligned, &Edges::new(&aligned));
+    let lm_aligned = template.landmark_points(&aligned.positions);
+    let iod = {
+        let scan_iod = crate::model::ict::inter_ocular_distance(scan_landmarks);
+        if scan_iod.is_finite() { scan_iod } else { crate::model::ict::inter_ocular_distance(&lm_aligned) }
+    };
+    timings.alignment = t_start.elapsed().as_secs_f64();
+
+    // 2. Cleaning.
+    let t = Instant::now();
+    let mut work_scan = TriMesh::new(scan.positions.clone(), scan.triangles.clone());
+    let removed = match options.clean_distance_iod {
+        Some(k) if iod.is_finite() => clean_scan(&mut work_scan, &SurfaceIndex::new(&aligned).map_err(RegisterError::Template)?, k * iod),
+        _ => 0,
+    };
+    if work_scan.triangle_count() == 0 {
+        return Err(RegisterError::NoOverlap);
+    }
+    let scan_index = SurfaceIndex::new(&work_scan).map_err(RegisterError::Scan)?;
+    timings.cleaning = t.elapsed().as_secs_f64();
+
+    // 3. Operators, fixed for the whole registration.
+    let t = Instant::now();
+    let (n, f) = (aligned.vertex_count(), aligned.triangle_count());
+    let gradient = DeformationGradient::new(&aligned, NormalColumn::SqrtDoubleArea).map_err(RegisterError::Template)?;
+    let d = deformation_smoothness(&aligned, &gradient);
+    let dtd: CsMat<f64> = &d.transpose_view().to_csr() * &d;
+    // The constraint geometry, from the aligned template.
+    let neck_plane = if options.neck_plane && template.regions.neck_boundary.len() >= 3 {
+        let pts: Vec<Point3<f64>> = template.regions.neck_boundary.iter().map(|&v| rigid[v as usize]).collect();
+        let c: Vector3<f64> = pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / pts.len() as f64;
+        let cov: nalgebra::Matrix3<f64> = pts.iter().map(|p| (p.coords - c) * (p.coords - c).transpose()).sum();
+        let e = nalgebra::SymmetricEigen::new(cov);
+        let (k, _) = e.eigenvalues.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)).unwrap();
+        Some((Point3::from(c), e.eigenvectors.column(k).into_owned()))
+    } else {
+        None
+    };
+    let mouth = if options.mouth_curve { mouth_curve_from_landmarks(scan_landmarks) } else { None };
+    let mut is_back = vec![false; n];
+    if options.back_shell {
+        for &v in &template.regions.back {
+            is_back[v as usize] = true;
+        }
+    }
+    timings.setup = t.elapsed().as_secs_f64();
+
+    // 4. Gauss-Newton over the stiffness schedule.
+    let mut v = aligned.positions.clone();
+    let mut solver: Option<SpdSolver> = None;
+    let mut log = Vec::new();
+    let stages = options.stiffness.len();
+    let mut current = aligned.clone();
+    for (stage, &alpha) in options.stiffness.iter().enumerate() {
+        let s = if stages > 1 { stage as f64 / (stages - 1) as f64 } else { 1.0 };
+        let gamma = options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
+        let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
+        let mut rules = options.rules.clone();
+        rules.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
+        if options.robust_scale > 0.0 {
+            rules.robust = Some(RobustWeight::GemanMcClure { scale: options.robust_scale * edge });
+        }
+        for _ in 0..options.iterations_per_stage {
+            let t = Instant::now();
+            current.positions.clone_from(&v);
+            let normals = vertex_normals(&current, NormalWeighting::Angle);
+            let (corr, report) = correspondence::find(&v, &normals, &Target::Surface(&scan_index), &rules, edge, None);
+            timings.correspondences += t.elapsed().as_secs_f64();
+            if report.accepted == 0 && stage == 0 {
+                return Err(RegisterError::NoOverlap);
+            }
+            // Weights and targets per vertex (data + landmarks + constraints).
+            let mut w = vec![0.0; n];
+            let mut target = vec![Vector3::zeros(); n];
+            let add = |i: usize, weight: f64, p: &Point3<f64>, w: &mut Vec<f64>, target: &mut Vec<Vector3<f64>>| {
+                w[i] += weight;
+                target[i] += p.coords * weight;
+            };
+            for (i, c) in corr.iter().enumerate() {
+                if c.status == Status::Accepted {
+                    add(i, c.weight, &c.target, &mut w, &mut target);
+                } else if is_back[i] {
+                    add(i, options.constraint_weight, &rigid[i], &mut w, &mut target);
+                }
+            }
+            for (l, &vtx) in template.landmarks.iter().enumerate() {
+                let q = scan_landmarks[l];
+                if vtx != u32::MAX && q.iter().all(|x| x.is_finite()) && a.inliers[l] {
+                    add(vtx as usize, gamma, &q, &mut w, &mut target);
+                }
+            }
+            if let Some((c, nrm)) = &neck_plane {
+                for &i in &template.regions.neck_boundary {
+                    let p = v[i as usize];
+                    let q = p - nrm * (p - c).dot(nrm);
+                    add(i as usize, options.constraint_weight, &q, &mut w, &mut target);
+                }
+            }
+            if let Some(curve) = &mouth {
+                let ml = &template.regions.mouth_loop;
+                for (k, &i) in ml.iter().enumerate() {
+                    let (prev, next) = (v[ml[(k + ml.len() - 1) % ml.len()] as usize], v[ml[(k + 1) % ml.len()] as usize]);
+                    let tangent = (next - prev).try_normalize(0.0).unwrap_or_else(Vector3::x);
+                    if let Some(q) = curve_plane_point(curve, &v[i as usize], &tangent) {
+                        if (q - v[i as usize]).norm() < limit * edge {
+                            add(i as usize, options.constraint_weight, &q, &mut w, &mut target);
+                        }
+                    }
+                }
+            }
+            // ñ: the current triangles' normal columns.
+            let cols: Vec<Vector3<f64>> =
+                (0..f).map(|t| normal_column(&current.triangle_points(t), NormalColumn::SqrtDoubleArea)).collect();
+            // A = α ē² DᵀD + diag([w + ε; β]); ε keeps A definite where nothing pins a vertex.
+            let eps = 1e-6 * alpha;
+            let mut diag = TriMat::new((n + f, n + f));
+            for i in 0..n {
+                diag.add_triplet(i, i, w[i] + eps);
+            }
+            for t in 0..f {
+                diag.add_triplet(n + t, n + t, options.normal_weight);
+            }
+            let diag: CsMat<f64> = diag.to_csr();
+            // The pattern (DᵀD plus a diagonal that is never zero) is fixed: one symbolic analysis.
+            let a_mat = &dtd.map(|x| x * alpha * edge * edge) + &diag;
+            let t = Instant::now();
+            match solver.as_mut() {
+                None => solver = Some(SpdSolver::new(&a_mat)?),
+                Some(s) => s.refactorise(&a_mat)?,
+            }
+            timings.factorisation += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let mut rhs = vec![0.0; 3 * (n + f)];
+            for c in 0..3 {
+                let col = &mut rhs[c * (n + f)..(c + 1) * (n + f)];
+                for i in 0..n {
+                    col[i] = target[i][c] + eps * v[i][c];
+                }
+                for t in 0..f {
+                    col[n + t] = options.normal_weight * cols[t][c];
+                }
+            }
+            solver.as_ref().expect("factorised").solve_in_place(&mut rhs, 3);
+            timings.solves += t.elapsed().as_secs_f64();
+            let mut max_move: f64 = 0.0;
+            for i in 0..n {
+                let p = Point3::new(rhs[i], rhs[(n + f) + i], rhs[2 * (n + f) + i]);
+                if !p.iter().all(|x| x.is_finite()) {
+                    return Err(RegisterError::Diverged { stage });
+                }
+                max_move = max_move.max((p - v[i]).norm());
+                v[i] = p;
+            }
+            log.push(IterationLog {
+                stage,
+                stiffness: alpha,
+                accepted: report.accepted,
+                mean_distance: report.mean_accepted_distance,
+                max_move,
+            });
+            if max_move < 1e-3 * edge {
+                break;
+            }
+        }
+    }
+    current.positions.clone_from(&v);
+    // Final correspondences and distances on the result.
+    let t = Instant::now();
+    let normals = vertex_normals(&current, NormalWeighting::Angle);
+    let mut final_rules = options.rules.clone();
+    final_rules.max_distance = Some(DistanceLimit::EdgeMultiple(options.distance_limit[1]));
+    let (corr, _) = correspondence::find(&v, &normals, &Target::Surface(&scan_index), &final_rules, edge, None);
+    timings.correspondences += t.elapsed().as_secs_f64();
+    let corresponded: Vec<bool> = corr.iter().map(|c| c.status == Status::Accepted).collect();
+    let distances: Vec<f64> =
+        scan_index.closest_points(&v, f64::INFINITY).iter().map(|h| h.map_or(f64::INFINITY, |h| h.distance)).collect();
+    // Metrics.
+    let lm_result = template.landmark_points(&v);
+    let fp: Vec<f64> = lm_result
+        .iter()
+        .zip(scan_landmarks)
+        .filter(|(p, q)| p.iter().chain(q.iter()).all(|x| x.is_finite()))
+        .map(|(p, q)| (p - q).norm())
+        .collect();
+    let mut ps: Vec<f64> = distances.iter().zip(&corresponded).filter(|(_, c)| **c).map(|(d, _)| *d).collect();
+    ps.sort_by(|x, y| x.total_cmp(y));
+    let mean = |x: &[f64]| if x.is_empty() { f64::NAN } else { x.iter().sum::<f64>() / x.len() as f64 };
+    let metrics = Metrics {
+        iod,
+        feature_point_error: mean(&fp),
+        feature_point_error_percent_iod: 100.0 * mean(&fp) / iod,
+        point_to_surface_mean: mean(&ps),
+        point_to_surface_median: ps.get(ps.len() / 2).copied().unwrap_or(f64::NAN),
+        point_to_surface_percent_iod: 100.0 * mean(&ps) / iod,
+        corresponded: ps.len(),
+    };
+    timings.total = t_start.elapsed().as_secs_f64();
+    Ok(Registration {
+        mesh: current,
+        corresponded,
+        distances,
+        alignment,
+        landmark_inliers: a.inliers,
+        scan_vertices_removed: removed,
+        metrics,
+        log,
+        timings,
+    })
+}
