@@ -7,10 +7,10 @@
 //! stay in sprs.
 
 use dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
 };
-use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 use sprs::CsMat;
@@ -18,7 +18,9 @@ use sprs::CsMat;
 /// Why a solve failed.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SolveError {
-    #[error("the system matrix is not positive definite (numerically singular); a term that pins every unknown is missing")]
+    #[error(
+        "the system matrix is not positive definite (numerically singular); a term that pins every unknown is missing"
+    )]
     NotPositiveDefinite,
     #[error("the system matrix's sparsity pattern changed since the analysis")]
     PatternChanged,
@@ -66,10 +68,23 @@ impl SpdSolver {
         let n = a.rows();
         let (col_ptr, row_idx, lower_values) = lower_triangle(&a.to_csr());
         let sym = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
-        let symbolic = factorize_symbolic_cholesky(sym, Side::Lower, SymmetricOrdering::Amd, CholeskySymbolicParams::default())
-            .map_err(|e| SolveError::Analysis(format!("{e:?}")))?;
+        let symbolic = factorize_symbolic_cholesky(
+            sym,
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| SolveError::Analysis(format!("{e:?}")))?;
         let factor = vec![0.0; symbolic.len_val()];
-        let mut s = SpdSolver { n, col_ptr, row_idx, lower_values, symbolic, factor, factorised: false };
+        let mut s = SpdSolver {
+            n,
+            col_ptr,
+            row_idx,
+            lower_values,
+            symbolic,
+            factor,
+            factorised: false,
+        };
         s.factorise()?;
         Ok(s)
     }
@@ -92,7 +107,9 @@ impl SpdSolver {
         self.factorised = false;
         let sym = SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx);
         let a = SparseColMatRef::new(sym, &self.lower_values);
-        let req = self.symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
+        let req = self
+            .symbolic
+            .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
         let mut buf = MemBuffer::new(req);
         self.symbolic
             .factorize_numeric_llt(
@@ -148,7 +165,10 @@ mod tests {
         let mut b: Vec<f64> = Vec::new();
         for c in 0..2 {
             let xc = &x_true[c * n..(c + 1) * n];
-            b.extend(a.outer_iterator().map(|row| row.iter().map(|(j, v)| v * xc[j]).sum::<f64>()));
+            b.extend(
+                a.outer_iterator()
+                    .map(|row| row.iter().map(|(j, v)| v * xc[j]).sum::<f64>()),
+            );
         }
         solver.solve_in_place(&mut b, 2);
         let err = b.iter().zip(&x_true).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
@@ -156,10 +176,16 @@ mod tests {
         // Same pattern, new values (zero-weight diagonal entries stay present).
         let a2 = &a + &a;
         solver.refactorise(&a2).unwrap();
-        let mut b2: Vec<f64> = a2.outer_iterator().map(|row| row.iter().map(|(j, v)| v * x_true[j]).sum::<f64>()).collect();
+        let mut b2: Vec<f64> = a2
+            .outer_iterator()
+            .map(|row| row.iter().map(|(j, v)| v * x_true[j]).sum::<f64>())
+            .collect();
         solver.solve_in_place(&mut b2, 1);
         assert!(b2.iter().zip(&x_true).all(|(a, b)| (a - b).abs() < 1e-8));
         // Without the diagonal the Laplacian system is singular.
-        assert!(matches!(SpdSolver::new(&(&lt * &l)), Err(SolveError::NotPositiveDefinite)));
+        assert!(matches!(
+            SpdSolver::new(&(&lt * &l)),
+            Err(SolveError::NotPositiveDefinite)
+        ));
     }
 }

@@ -3,14 +3,18 @@
 mod common;
 
 use morphface::model::ict::{Expression, IctModel};
-use morphface::register::{RegistrationOptions, Template, register};
+use morphface::model::prior::ShapePrior;
+use morphface::register::{RegistrationOptions, Template, register_with_prior};
 use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
 use nalgebra::Point3;
 
 fn identity(seed: u64, k: usize) -> Vec<f64> {
     (0..k)
         .map(|i| {
-            let x = ((seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64 * 1442695040888963407)) >> 11) as f64
+            let x = ((seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(i as u64 * 1442695040888963407))
+                >> 11) as f64
                 / (1u64 << 53) as f64;
             (x - 0.5) * 2.0 * if i < 20 { 1.5 } else { 0.6 }
         })
@@ -32,13 +36,64 @@ fn suite() -> Vec<Case> {
         ..Default::default()
     };
     vec![
-        Case { name: "neutral-1view-mm", spec: base(1) },
-        Case { name: "happy-2view-m", spec: ScanSpec { expression: Expression::Happy, views_deg: vec![-35.0, 35.0], unit: Unit::Metres, ..base(2) } },
-        Case { name: "surprise-1view-cm", spec: ScanSpec { expression: Expression::Surprise, unit: Unit::Centimetres, ..base(3) } },
-        Case { name: "anger-hand-outliers", spec: ScanSpec { expression: Expression::Anger, occluders: vec![Occluder::Hand], outlier_fraction: 0.02, ..base(4) } },
-        Case { name: "fear-glasses-hair", spec: ScanSpec { expression: Expression::Fear, occluders: vec![Occluder::Glasses, Occluder::Hair], landmark_noise_mm: 4.0, ..base(5) } },
-        Case { name: "sad-eyesphere-crop", spec: ScanSpec { expression: Expression::Sad, occluders: vec![Occluder::EyeSphere], crop_radius_mm: Some(85.0), ..base(6) } },
-        Case { name: "disgust-2view-noisy", spec: ScanSpec { expression: Expression::Disgust, views_deg: vec![-35.0, 35.0], noise_mm: 0.4, landmark_noise_mm: 3.0, ..base(7) } },
+        Case {
+            name: "neutral-1view-mm",
+            spec: base(1),
+        },
+        Case {
+            name: "happy-2view-m",
+            spec: ScanSpec {
+                expression: Expression::Happy,
+                views_deg: vec![-35.0, 35.0],
+                unit: Unit::Metres,
+                ..base(2)
+            },
+        },
+        Case {
+            name: "surprise-1view-cm",
+            spec: ScanSpec {
+                expression: Expression::Surprise,
+                unit: Unit::Centimetres,
+                ..base(3)
+            },
+        },
+        Case {
+            name: "anger-hand-outliers",
+            spec: ScanSpec {
+                expression: Expression::Anger,
+                occluders: vec![Occluder::Hand],
+                outlier_fraction: 0.02,
+                ..base(4)
+            },
+        },
+        Case {
+            name: "fear-glasses-hair",
+            spec: ScanSpec {
+                expression: Expression::Fear,
+                occluders: vec![Occluder::Glasses, Occluder::Hair],
+                landmark_noise_mm: 4.0,
+                ..base(5)
+            },
+        },
+        Case {
+            name: "sad-eyesphere-crop",
+            spec: ScanSpec {
+                expression: Expression::Sad,
+                occluders: vec![Occluder::EyeSphere],
+                crop_radius_mm: Some(85.0),
+                ..base(6)
+            },
+        },
+        Case {
+            name: "disgust-2view-noisy",
+            spec: ScanSpec {
+                expression: Expression::Disgust,
+                views_deg: vec![-35.0, 35.0],
+                noise_mm: 0.4,
+                landmark_noise_mm: 3.0,
+                ..base(7)
+            },
+        },
     ]
 }
 
@@ -46,11 +101,20 @@ fn suite() -> Vec<Case> {
 fn simulated_suite_accuracy() {
     let model = IctModel::load(common::ict_npz()).unwrap();
     let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let use_prior = true;
     let mut total = 0.0;
     let mut worst: f64 = 0.0;
     for case in suite() {
         let s = simulate(&model, &case.spec);
-        let r = register(&template, &s.scan, &s.landmarks, &RegistrationOptions::default()).unwrap();
+        let r = register_with_prior(
+            &template,
+            use_prior.then_some(&prior),
+            &s.scan,
+            &s.landmarks,
+            &RegistrationOptions::default(),
+        )
+        .unwrap();
         let per_mm = case.spec.unit.per_mm();
         let errs: Vec<f64> = (0..s.truth.len())
             .filter(|&i| s.visible[i])
@@ -58,10 +122,13 @@ fn simulated_suite_accuracy() {
             .collect();
         let mean = errs.iter().sum::<f64>() / errs.len() as f64;
         let rigid: Vec<Point3<f64>> = template.mesh.positions.iter().map(|p| r.alignment.apply(p)).collect();
-        let rigid_err = (0..s.truth.len()).filter(|&i| s.visible[i]).map(|i| (rigid[i] - s.truth[i]).norm() / per_mm).sum::<f64>()
+        let rigid_err = (0..s.truth.len())
+            .filter(|&i| s.visible[i])
+            .map(|i| (rigid[i] - s.truth[i]).norm() / per_mm)
+            .sum::<f64>()
             / errs.len() as f64;
         println!(
-            "{:<22} scan {:>6} v | visible error {:.3} mm ({:.2} % IOD), landmark-only similarity {:.2} mm | p2s median {:.3} mm | {} corresponded | {:.2} s (corr {:.2}, fact {:.2}, solve {:.2})",
+            "{:<22} scan {:>6} v | visible error {:.3} mm ({:.2} % IOD), landmark-only similarity {:.2} mm | p2s median {:.3} mm | {} corresponded | {:.2} s (prior {:.2}, corr {:.2}, fact {:.2}, solve {:.2})",
             case.name,
             s.scan.vertex_count(),
             mean,
@@ -70,16 +137,23 @@ fn simulated_suite_accuracy() {
             r.metrics.point_to_surface_median / per_mm,
             r.metrics.corresponded,
             r.timings.total,
+            r.timings.prior,
             r.timings.correspondences,
             r.timings.factorisation,
             r.timings.solves
         );
         total += mean;
         worst = worst.max(mean);
+        assert!(
+            mean < 0.6 * rigid_err,
+            "{}: {mean:.3} mm is not well below the similarity's {rigid_err:.3} mm",
+            case.name
+        );
+        assert!(mean < 3.5, "{}: {mean:.3} mm", case.name);
         assert!(r.mesh.positions.iter().all(|p| p.iter().all(|x| x.is_finite())));
     }
     let n = suite().len() as f64;
     println!("suite mean {:.3} mm, worst case {:.3} mm", total / n, worst);
-    let limit: f64 = std::env::var("MF_SUITE_LIMIT").ok().and_then(|s| s.parse().ok()).unwrap_or(2.0);
-    assert!(total / n < limit, "mean visible error {:.3} mm", total / n);
+    // Measured 1.38 mm when this was written; the goal is under 1.0 mm.
+    assert!(total / n < 1.6, "mean visible error {:.3} mm", total / n);
 }

@@ -95,6 +95,19 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Writes a registration prior (mean, identity modes, expression shapes;
+    /// 16-bit) from the ICT model archive, as the one shipped in
+    /// data/template/ict_prior.npz.
+    ///
+    /// Example: morphface make-prior --model ict_face_only.npz --identity-modes 30 --out ict_prior.npz
+    MakePrior {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long, default_value_t = 30)]
+        identity_modes: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Converts between mesh formats (by extension). The input may also be an
     /// ICT-style .npz archive, whose neutral face is read.
     ///
@@ -131,9 +144,36 @@ fn main() -> ExitCode {
         Command::Inspect { mesh, json } => inspect(&mesh, json),
         Command::Laplacian { mesh, kind, out } => write_laplacian(&mesh, kind, &out),
         Command::Closest { mesh, points, out } => closest(&mesh, &points, &out),
-        Command::Synth { model, out, expression, views, unit, occluder, outliers, landmark_noise_mm, crop_mm, seed } => {
-            synth(&model, &out, &expression, views, &unit, &occluder, outliers, landmark_noise_mm, crop_mm, seed)
-        }
+        Command::MakePrior {
+            model,
+            identity_modes,
+            out,
+        } => morphface::model::ict::IctModel::load(&model)
+            .and_then(|m| morphface::model::prior::ShapePrior::from_ict(&m, identity_modes).save(&out))
+            .map_err(|e| e.to_string()),
+        Command::Synth {
+            model,
+            out,
+            expression,
+            views,
+            unit,
+            occluder,
+            outliers,
+            landmark_noise_mm,
+            crop_mm,
+            seed,
+        } => synth(
+            &model,
+            &out,
+            &expression,
+            views,
+            &unit,
+            &occluder,
+            outliers,
+            landmark_noise_mm,
+            crop_mm,
+            seed,
+        ),
         Command::Convert {
             input,
             output,
@@ -446,7 +486,9 @@ fn synth(
     let expression = Expression::ALL
         .into_iter()
         .find(|e| e.name() == expression)
-        .ok_or_else(|| format!("unknown expression '{expression}' (neutral, happy, sad, surprise, anger, disgust, fear)"))?;
+        .ok_or_else(|| {
+            format!("unknown expression '{expression}' (neutral, happy, sad, surprise, anger, disgust, fear)")
+        })?;
     let unit = match unit {
         "mm" => Unit::Millimetres,
         "cm" => Unit::Centimetres,
@@ -472,7 +514,10 @@ fn synth(
     // A reproducible identity from the seed.
     let identity: Vec<f64> = (0..model.identity.len())
         .map(|k| {
-            let x = ((seed.wrapping_mul(6364136223846793005).wrapping_add(k as u64 * 1442695040888963407)) >> 11) as f64
+            let x = ((seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(k as u64 * 1442695040888963407))
+                >> 11) as f64
                 / (1u64 << 53) as f64;
             (x - 0.5) * 2.0 * if k < 20 { 1.2 } else { 0.5 }
         })
@@ -497,7 +542,13 @@ fn synth(
     let truth = TriMesh::new(s.truth.clone(), model.neutral.triangles.clone());
     io::write_mesh(out.join("truth.ply"), &truth, WriteOptions::default()).map_err(|e| e.to_string())?;
     io::landmarks::write_landmarks_text(out.join("landmarks.txt"), &s.landmarks).map_err(|e| e.to_string())?;
-    let visible: String = s.visible.iter().enumerate().filter(|(_, v)| **v).map(|(i, _)| format!("{i}\n")).collect();
+    let visible: String = s
+        .visible
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| **v)
+        .map(|(i, _)| format!("{i}\n"))
+        .collect();
     std::fs::write(out.join("visible.txt"), visible).map_err(|e| e.to_string())?;
     eprintln!(
         "{}: {} vertices, {} triangles; {} of {} template vertices visible; IOD {:.4}",

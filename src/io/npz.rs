@@ -21,46 +21,106 @@ fn unsupported(name: &str, dtype: &str) -> IoError {
 /// Reads array `name` of an `.npz` archive as `f64` (from any float or
 /// integer dtype).
 pub fn read_array(path: &Path, name: &str) -> Result<Array, IoError> {
-    let os = |source: std::io::Error| IoError::Os {
+    let file = std::fs::File::open(path).map_err(|source| IoError::Os {
         path: path.to_path_buf(),
         source,
-    };
-    let file = std::fs::File::open(path).map_err(os)?;
-    let malformed = |message: String| IoError::malformed("NPZ", path.display().to_string(), message);
-    let mut archive = zip::ZipArchive::new(std::io::BufReader::new(file))
-        .map_err(|e| malformed(format!("not a zip archive: {e}")))?;
+    })?;
+    read_array_from(std::io::BufReader::new(file), name).map_err(|e| IoError::InFile {
+        path: path.to_path_buf(),
+        source: Box::new(e),
+    })
+}
+
+/// Reads array `name` from an `.npz` archive in any seekable reader (a file, or bytes in memory).
+pub fn read_array_from(reader: impl std::io::Read + std::io::Seek, name: &str) -> Result<Array, IoError> {
+    let malformed = |message: String| IoError::malformed("NPZ", name.to_string(), message);
+    let mut archive = zip::ZipArchive::new(reader).map_err(|e| malformed(format!("not a zip archive: {e}")))?;
     let entry = archive
         .by_name(&format!("{name}.npy"))
-        .map_err(|_| malformed(format!("no array named '{name}'")))?;
-    let npy = npyz::NpyFile::new(std::io::BufReader::new(entry)).map_err(os)?;
+        .map_err(|_| malformed("no such array in the archive".into()))?;
+    let npy = npyz::NpyFile::new(std::io::BufReader::new(entry)).map_err(IoError::stream)?;
     let shape = npy.shape().to_vec();
     let dtype = npy.dtype();
     let descr = dtype.descr();
+    let e = IoError::stream;
     let data: Vec<f64> = match descr.trim_matches('\'').trim_start_matches(['<', '>', '|', '=']) {
-        "f4" => npy.into_vec::<f32>().map_err(os)?.into_iter().map(f64::from).collect(),
-        "f8" => npy.into_vec::<f64>().map_err(os)?,
-        "i4" => npy.into_vec::<i32>().map_err(os)?.into_iter().map(f64::from).collect(),
+        "f4" => npy.into_vec::<f32>().map_err(e)?.into_iter().map(f64::from).collect(),
+        "f8" => npy.into_vec::<f64>().map_err(e)?,
+        "i2" => npy.into_vec::<i16>().map_err(e)?.into_iter().map(f64::from).collect(),
+        "i4" => npy.into_vec::<i32>().map_err(e)?.into_iter().map(f64::from).collect(),
         "i8" => npy
             .into_vec::<i64>()
-            .map_err(os)?
+            .map_err(e)?
             .into_iter()
             .map(|x| x as f64)
             .collect(),
-        "u4" => npy.into_vec::<u32>().map_err(os)?.into_iter().map(f64::from).collect(),
+        "u4" => npy.into_vec::<u32>().map_err(e)?.into_iter().map(f64::from).collect(),
         other => return Err(unsupported(name, other)),
     };
     Ok(Array { shape, data })
 }
 
+/// An array to write into an `.npz` archive.
+pub enum NpyData<'a> {
+    F32(&'a [f32]),
+    I16(&'a [i16]),
+    I64(&'a [i64]),
+}
+
+/// Writes arrays (name, shape, data) as a deflate-compressed `.npz` archive
+/// that NumPy's `np.load` reads.
+pub fn write_npz(path: &Path, arrays: &[(&str, Vec<u64>, NpyData)]) -> Result<(), IoError> {
+    super::write_atomically(path, |out| {
+        let mut buf = std::io::Cursor::new(Vec::new());
+        {
+            let mut zip = zip::ZipWriter::new(&mut buf);
+            let options = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+            for (name, shape, data) in arrays {
+                let (descr, bytes): (&str, Vec<u8>) = match data {
+                    NpyData::F32(d) => ("<f4", d.iter().flat_map(|x| x.to_le_bytes()).collect()),
+                    NpyData::I16(d) => ("<i2", d.iter().flat_map(|x| x.to_le_bytes()).collect()),
+                    NpyData::I64(d) => ("<i8", d.iter().flat_map(|x| x.to_le_bytes()).collect()),
+                };
+                let dims: Vec<String> = shape.iter().map(u64::to_string).collect();
+                let shape_text = if dims.len() == 1 {
+                    format!("({},)", dims[0])
+                } else {
+                    format!("({})", dims.join(", "))
+                };
+                let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_text}, }}");
+                while (10 + header.len() + 1) % 64 != 0 {
+                    header.push(' ');
+                }
+                header.push('\n');
+                let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+                npy.extend_from_slice(&(header.len() as u16).to_le_bytes());
+                npy.extend_from_slice(header.as_bytes());
+                npy.extend_from_slice(&bytes);
+                let zerr = |e: zip::result::ZipError| IoError::Unsupported(format!("writing the archive: {e}"));
+                zip.start_file(format!("{name}.npy"), options).map_err(zerr)?;
+                std::io::Write::write_all(&mut zip, &npy).map_err(IoError::stream)?;
+            }
+            zip.finish()
+                .map_err(|e| IoError::Unsupported(format!("writing the archive: {e}")))?;
+        }
+        out.write_all(buf.get_ref()).map_err(IoError::stream)
+    })
+}
+
 /// Reads a 1-D array of fixed-width unicode strings (`<U16` and the like).
 pub fn read_strings(path: &Path, name: &str) -> Result<Vec<String>, IoError> {
     use std::io::Read;
-    let os = |source: std::io::Error| IoError::Os { path: path.to_path_buf(), source };
+    let os = |source: std::io::Error| IoError::Os {
+        path: path.to_path_buf(),
+        source,
+    };
     let malformed = |message: String| IoError::malformed("NPZ", format!("{}:{name}", path.display()), message);
     let file = std::fs::File::open(path).map_err(os)?;
     let mut archive = zip::ZipArchive::new(std::io::BufReader::new(file))
         .map_err(|e| malformed(format!("not a zip archive: {e}")))?;
-    let mut entry = archive.by_name(&format!("{name}.npy")).map_err(|_| malformed("no such array".into()))?;
+    let mut entry = archive
+        .by_name(&format!("{name}.npy"))
+        .map_err(|_| malformed("no such array".into()))?;
     let mut bytes = Vec::new();
     entry.read_to_end(&mut bytes).map_err(os)?;
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
@@ -71,9 +131,17 @@ pub fn read_strings(path: &Path, name: &str) -> Result<Vec<String>, IoError> {
         _ if bytes.len() >= 12 => (u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize, 12),
         _ => return Err(malformed("truncated header".into())),
     };
-    let header = std::str::from_utf8(bytes.get(start..start + header_len).ok_or_else(|| malformed("truncated header".into()))?)
-        .map_err(|_| malformed("header is not text".into()))?;
-    let descr = header.split("'descr':").nth(1).and_then(|r| r.split('\'').nth(1)).unwrap_or("");
+    let header = std::str::from_utf8(
+        bytes
+            .get(start..start + header_len)
+            .ok_or_else(|| malformed("truncated header".into()))?,
+    )
+    .map_err(|_| malformed("header is not text".into()))?;
+    let descr = header
+        .split("'descr':")
+        .nth(1)
+        .and_then(|r| r.split('\'').nth(1))
+        .unwrap_or("");
     let width: usize = descr
         .strip_prefix("<U")
         .and_then(|w| w.parse().ok())

@@ -60,19 +60,38 @@ impl Expression {
     pub fn blendshapes(self) -> &'static [(&'static str, f64)] {
         match self {
             Expression::Neutral => &[],
-            Expression::Happy => &[("mouthSmile_LR", 0.9), ("cheekSquint_LR", 0.5), ("eyeSquint_LR", 0.3), ("jawOpen", 0.15)],
-            Expression::Sad => {
-                &[("mouthFrown_LR", 0.8), ("browInnerUp_LR", 0.7), ("mouthShrugLower", 0.4), ("mouthPress_LR", 0.2)]
-            }
-            Expression::Surprise => {
-                &[("browInnerUp_LR", 0.9), ("browOuterUp_LR", 0.9), ("eyeWide_LR", 0.7), ("jawOpen", 0.6), ("mouthFunnel", 0.2)]
-            }
-            Expression::Anger => {
-                &[("browDown_LR", 0.9), ("noseSneer_LR", 0.5), ("mouthPress_LR", 0.5), ("eyeSquint_LR", 0.4), ("jawForward", 0.2)]
-            }
-            Expression::Disgust => {
-                &[("noseSneer_LR", 0.9), ("mouthUpperUp_LR", 0.7), ("browDown_LR", 0.4), ("cheekSquint_LR", 0.4)]
-            }
+            Expression::Happy => &[
+                ("mouthSmile_LR", 0.9),
+                ("cheekSquint_LR", 0.5),
+                ("eyeSquint_LR", 0.3),
+                ("jawOpen", 0.15),
+            ],
+            Expression::Sad => &[
+                ("mouthFrown_LR", 0.8),
+                ("browInnerUp_LR", 0.7),
+                ("mouthShrugLower", 0.4),
+                ("mouthPress_LR", 0.2),
+            ],
+            Expression::Surprise => &[
+                ("browInnerUp_LR", 0.9),
+                ("browOuterUp_LR", 0.9),
+                ("eyeWide_LR", 0.7),
+                ("jawOpen", 0.6),
+                ("mouthFunnel", 0.2),
+            ],
+            Expression::Anger => &[
+                ("browDown_LR", 0.9),
+                ("noseSneer_LR", 0.5),
+                ("mouthPress_LR", 0.5),
+                ("eyeSquint_LR", 0.4),
+                ("jawForward", 0.2),
+            ],
+            Expression::Disgust => &[
+                ("noseSneer_LR", 0.9),
+                ("mouthUpperUp_LR", 0.7),
+                ("browDown_LR", 0.4),
+                ("cheekSquint_LR", 0.4),
+            ],
             Expression::Fear => &[
                 ("browInnerUp_LR", 0.8),
                 ("eyeWide_LR", 0.8),
@@ -92,17 +111,34 @@ impl IctModel {
         let modes = |name: &str| -> Result<Vec<Vec<f32>>, IoError> {
             let a = read_array(path, name)?;
             if a.shape.len() != 3 || a.shape[1] as usize * 3 != n3 || a.shape[2] != 3 {
-                return Err(IoError::malformed("NPZ", name.to_string(), "expected shape (k, vertices, 3)"));
+                return Err(IoError::malformed(
+                    "NPZ",
+                    name.to_string(),
+                    "expected shape (k, vertices, 3)",
+                ));
             }
-            Ok(a.data.chunks_exact(n3).map(|c| c.iter().map(|&x| x as f32).collect()).collect())
+            Ok(a.data
+                .chunks_exact(n3)
+                .map(|c| c.iter().map(|&x| x as f32).collect())
+                .collect())
         };
         let identity = modes("identity_modes")?;
         let expressions = modes("expression_shapes")?;
         let expression_names = read_strings(path, "expression_names")?;
         if expression_names.len() != expressions.len() {
-            return Err(IoError::malformed("NPZ", "expression_names", "one name per expression shape expected"));
+            return Err(IoError::malformed(
+                "NPZ",
+                "expression_names",
+                "one name per expression shape expected",
+            ));
         }
-        Ok(IctModel { neutral, landmarks, identity, expressions, expression_names })
+        Ok(IctModel {
+            neutral,
+            landmarks,
+            identity,
+            expressions,
+            expression_names,
+        })
     }
 
     /// Blendshape weights (one per expression shape) of a prototypic expression times `intensity`.

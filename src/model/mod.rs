@@ -2,3 +2,4 @@
 //! source and the generator of faces with known correspondence.
 
 pub mod ict;
+pub mod prior;

@@ -30,6 +30,7 @@ use crate::mesh::deformation::{DeformationGradient, NormalColumn, deformation_sm
 use crate::mesh::geometry::{NormalWeighting, mean_edge_length, vertex_normals};
 use crate::mesh::topology::{Edges, connected_components};
 use crate::mesh::{MeshError, TriMesh};
+use crate::model::prior::{FitTarget, PriorFitOptions, ShapePrior, fit_prior};
 use crate::rigid::{RigidError, Similarity, align_landmarks_robust};
 use crate::spatial::SurfaceIndex;
 use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, RobustWeight, Status, Target};
@@ -76,13 +77,13 @@ impl Default for RegistrationOptions {
     fn default() -> Self {
         RegistrationOptions {
             method: Method::Laplacian,
-            stiffness: vec![100.0, 30.0, 10.0, 3.0, 1.0],
+            stiffness: vec![300.0, 100.0, 30.0, 10.0, 3.0],
             iterations_per_stage: 3,
-            landmark_weight: [5.0, 0.2],
+            landmark_weight: [10.0, 1.0],
             normal_weight: 1.0,
             rules: CorrespondenceRules::default(),
             distance_limit: [10.0, 4.0],
-            robust_scale: 2.0,
+            robust_scale: 1.0,
             clean_distance_iod: Some(0.35),
             neck_plane: true,
             back_shell: true,
@@ -128,6 +129,8 @@ pub struct IterationLog {
 pub struct Timings {
     pub alignment: f64,
     pub cleaning: f64,
+    /// Fitting the shape prior (0 without one).
+    pub prior: f64,
     pub setup: f64,
     pub correspondences: f64,
     pub factorisation: f64,
@@ -218,8 +221,11 @@ fn clean_scan(scan: &mut TriMesh, template: &SurfaceIndex, limit: f64) -> usize 
     scan.retain_vertices(&keep);
     let c = connected_components(scan);
     if let Some(&largest) = c.triangle_counts.first() {
-        let keep: Vec<bool> =
-            c.vertex_component.iter().map(|&k| c.triangle_counts[k as usize] * 100 >= largest && c.triangle_counts[k as usize] > 0).collect();
+        let keep: Vec<bool> = c
+            .vertex_component
+            .iter()
+            .map(|&k| c.triangle_counts[k as usize] * 100 >= largest && c.triangle_counts[k as usize] > 0)
+            .collect();
         scan.retain_vertices(&keep);
     }
     before - scan.vertex_count()
@@ -227,9 +233,21 @@ fn clean_scan(scan: &mut TriMesh, template: &SurfaceIndex, limit: f64) -> usize 
 
 /// Registers `template` onto `scan` given the scan's landmarks in the
 /// template's landmark order (NaN for missing ones; at least 3 present,
-/// not collinear).
+/// not collinear), without a shape prior.
 pub fn register(
     template: &Template,
+    scan: &TriMesh,
+    scan_landmarks: &[Point3<f64>],
+    options: &RegistrationOptions,
+) -> Result<Registration, RegisterError> {
+    register_with_prior(template, None, scan, scan_landmarks, options)
+}
+
+/// Like [`register`], starting the non-rigid fit from the instance of a
+/// linear shape `prior` (on the template's topology) fitted to the scan.
+pub fn register_with_prior(
+    template: &Template,
+    prior: Option<&ShapePrior>,
     scan: &TriMesh,
     scan_landmarks: &[Point3<f64>],
     options: &RegistrationOptions,
@@ -239,10 +257,15 @@ pub fn register(
     scan.validate().map_err(RegisterError::Scan)?;
     template.mesh.validate().map_err(RegisterError::Template)?;
     if scan_landmarks.len() != template.landmarks.len() {
-        return Err(RegisterError::LandmarkCount { template: template.landmarks.len(), scan: scan_landmarks.len() });
+        return Err(RegisterError::LandmarkCount {
+            template: template.landmarks.len(),
+            scan: scan_landmarks.len(),
+        });
     }
     if options.stiffness.is_empty() || options.stiffness.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
-        return Err(RegisterError::Invalid("the stiffness schedule needs positive values".into()));
+        return Err(RegisterError::Invalid(
+            "the stiffness schedule needs positive values".into(),
+        ));
     }
     // 1. Similarity from the landmarks the template has.
     let src = template.landmark_points(&template.mesh.positions);
@@ -255,7 +278,11 @@ pub fn register(
     let lm_aligned = template.landmark_points(&aligned.positions);
     let iod = {
         let scan_iod = crate::model::ict::inter_ocular_distance(scan_landmarks);
-        if scan_iod.is_finite() { scan_iod } else { crate::model::ict::inter_ocular_distance(&lm_aligned) }
+        if scan_iod.is_finite() {
+            scan_iod
+        } else {
+            crate::model::ict::inter_ocular_distance(&lm_aligned)
+        }
     };
     timings.alignment = t_start.elapsed().as_secs_f64();
 
@@ -263,7 +290,11 @@ pub fn register(
     let t = Instant::now();
     let mut work_scan = TriMesh::new(scan.positions.clone(), scan.triangles.clone());
     let removed = match options.clean_distance_iod {
-        Some(k) if iod.is_finite() => clean_scan(&mut work_scan, &SurfaceIndex::new(&aligned).map_err(RegisterError::Template)?, k * iod),
+        Some(k) if iod.is_finite() => clean_scan(
+            &mut work_scan,
+            &SurfaceIndex::new(&aligned).map_err(RegisterError::Template)?,
+            k * iod,
+        ),
         _ => 0,
     };
     if work_scan.triangle_count() == 0 {
@@ -271,6 +302,34 @@ pub fn register(
     }
     let scan_index = SurfaceIndex::new(&work_scan).map_err(RegisterError::Scan)?;
     timings.cleaning = t.elapsed().as_secs_f64();
+    // Optional: start from the prior's best instance instead of the rigid template.
+    let t = Instant::now();
+    let mut rigid = rigid;
+    if let Some(prior) = prior {
+        if prior.mean.len() != aligned.vertex_count() {
+            return Err(RegisterError::Invalid(format!(
+                "the prior has {} vertices, the template {}",
+                prior.mean.len(),
+                aligned.vertex_count()
+            )));
+        }
+        let target = FitTarget {
+            scan: &scan_index,
+            landmarks: scan_landmarks,
+            edge,
+        };
+        let fit = fit_prior(
+            prior,
+            &aligned.triangles,
+            &template.landmarks,
+            &target,
+            &alignment,
+            &PriorFitOptions::default(),
+        );
+        aligned.positions.clone_from(&fit.positions);
+        rigid = fit.positions;
+    }
+    timings.prior = t.elapsed().as_secs_f64();
 
     // 3. Operators, fixed for the whole registration.
     let t = Instant::now();
@@ -280,16 +339,30 @@ pub fn register(
     let dtd: CsMat<f64> = &d.transpose_view().to_csr() * &d;
     // The constraint geometry, from the aligned template.
     let neck_plane = if options.neck_plane && template.regions.neck_boundary.len() >= 3 {
-        let pts: Vec<Point3<f64>> = template.regions.neck_boundary.iter().map(|&v| rigid[v as usize]).collect();
+        let pts: Vec<Point3<f64>> = template
+            .regions
+            .neck_boundary
+            .iter()
+            .map(|&v| rigid[v as usize])
+            .collect();
         let c: Vector3<f64> = pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / pts.len() as f64;
         let cov: nalgebra::Matrix3<f64> = pts.iter().map(|p| (p.coords - c) * (p.coords - c).transpose()).sum();
         let e = nalgebra::SymmetricEigen::new(cov);
-        let (k, _) = e.eigenvalues.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)).unwrap();
+        let (k, _) = e
+            .eigenvalues
+            .iter()
+            .enumerate()
+            .min_by(|x, y| x.1.total_cmp(y.1))
+            .unwrap();
         Some((Point3::from(c), e.eigenvectors.column(k).into_owned()))
     } else {
         None
     };
-    let mouth = if options.mouth_curve { mouth_curve_from_landmarks(scan_landmarks) } else { None };
+    let mouth = if options.mouth_curve {
+        mouth_curve_from_landmarks(scan_landmarks)
+    } else {
+        None
+    };
     let mut is_back = vec![false; n];
     if options.back_shell {
         for &v in &template.regions.back {
@@ -305,13 +378,19 @@ pub fn register(
     let stages = options.stiffness.len();
     let mut current = aligned.clone();
     for (stage, &alpha) in options.stiffness.iter().enumerate() {
-        let s = if stages > 1 { stage as f64 / (stages - 1) as f64 } else { 1.0 };
+        let s = if stages > 1 {
+            stage as f64 / (stages - 1) as f64
+        } else {
+            1.0
+        };
         let gamma = options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
         let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
         let mut rules = options.rules.clone();
         rules.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
         if options.robust_scale > 0.0 {
-            rules.robust = Some(RobustWeight::GemanMcClure { scale: options.robust_scale * edge });
+            rules.robust = Some(RobustWeight::GemanMcClure {
+                scale: options.robust_scale * edge,
+            });
         }
         for _ in 0..options.iterations_per_stage {
             let t = Instant::now();
@@ -352,7 +431,10 @@ pub fn register(
             if let Some(curve) = &mouth {
                 let ml = &template.regions.mouth_loop;
                 for (k, &i) in ml.iter().enumerate() {
-                    let (prev, next) = (v[ml[(k + ml.len() - 1) % ml.len()] as usize], v[ml[(k + 1) % ml.len()] as usize]);
+                    let (prev, next) = (
+                        v[ml[(k + ml.len() - 1) % ml.len()] as usize],
+                        v[ml[(k + 1) % ml.len()] as usize],
+                    );
                     let tangent = (next - prev).try_normalize(0.0).unwrap_or_else(Vector3::x);
                     if let Some(q) = curve_plane_point(curve, &v[i as usize], &tangent) {
                         if (q - v[i as usize]).norm() < limit * edge {
@@ -362,8 +444,9 @@ pub fn register(
                 }
             }
             // ñ: the current triangles' normal columns.
-            let cols: Vec<Vector3<f64>> =
-                (0..f).map(|t| normal_column(&current.triangle_points(t), NormalColumn::SqrtDoubleArea)).collect();
+            let cols: Vec<Vector3<f64>> = (0..f)
+                .map(|t| normal_column(&current.triangle_points(t), NormalColumn::SqrtDoubleArea))
+                .collect();
             // A = α ē² DᵀD + diag([w + ε; β]); ε keeps A definite where nothing pins a vertex.
             let eps = 1e-6 * alpha;
             let mut diag = TriMat::new((n + f, n + f));
@@ -425,8 +508,11 @@ pub fn register(
     let (corr, _) = correspondence::find(&v, &normals, &Target::Surface(&scan_index), &final_rules, edge, None);
     timings.correspondences += t.elapsed().as_secs_f64();
     let corresponded: Vec<bool> = corr.iter().map(|c| c.status == Status::Accepted).collect();
-    let distances: Vec<f64> =
-        scan_index.closest_points(&v, f64::INFINITY).iter().map(|h| h.map_or(f64::INFINITY, |h| h.distance)).collect();
+    let distances: Vec<f64> = scan_index
+        .closest_points(&v, f64::INFINITY)
+        .iter()
+        .map(|h| h.map_or(f64::INFINITY, |h| h.distance))
+        .collect();
     // Metrics.
     let lm_result = template.landmark_points(&v);
     let fp: Vec<f64> = lm_result
@@ -435,9 +521,20 @@ pub fn register(
         .filter(|(p, q)| p.iter().chain(q.iter()).all(|x| x.is_finite()))
         .map(|(p, q)| (p - q).norm())
         .collect();
-    let mut ps: Vec<f64> = distances.iter().zip(&corresponded).filter(|(_, c)| **c).map(|(d, _)| *d).collect();
+    let mut ps: Vec<f64> = distances
+        .iter()
+        .zip(&corresponded)
+        .filter(|(_, c)| **c)
+        .map(|(d, _)| *d)
+        .collect();
     ps.sort_by(|x, y| x.total_cmp(y));
-    let mean = |x: &[f64]| if x.is_empty() { f64::NAN } else { x.iter().sum::<f64>() / x.len() as f64 };
+    let mean = |x: &[f64]| {
+        if x.is_empty() {
+            f64::NAN
+        } else {
+            x.iter().sum::<f64>() / x.len() as f64
+        }
+    };
     let metrics = Metrics {
         iod,
         feature_point_error: mean(&fp),

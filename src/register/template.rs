@@ -55,10 +55,18 @@ impl Template {
         mesh.validate()?;
         for (index, &vertex) in landmarks.iter().enumerate() {
             if vertex != u32::MAX && vertex as usize >= mesh.vertex_count() {
-                return Err(TemplateError::LandmarkOutOfRange { index, vertex, count: mesh.vertex_count() });
+                return Err(TemplateError::LandmarkOutOfRange {
+                    index,
+                    vertex,
+                    count: mesh.vertex_count(),
+                });
             }
         }
-        let mut t = Template { mesh, landmarks, regions: Regions::default() };
+        let mut t = Template {
+            mesh,
+            landmarks,
+            regions: Regions::default(),
+        };
         t.regions = t.detect_regions();
         Ok(t)
     }
@@ -72,7 +80,11 @@ impl Template {
         let landmarks = LANDMARKS
             .lines()
             .filter(|l| !l.trim().is_empty())
-            .map(|l| l.trim().parse::<u32>().map_err(|_| TemplateError::Invalid(format!("bad landmark line '{l}'"))))
+            .map(|l| {
+                l.trim()
+                    .parse::<u32>()
+                    .map_err(|_| TemplateError::Invalid(format!("bad landmark line '{l}'")))
+            })
             .collect::<Result<Vec<_>, _>>()?;
         Template::new(mesh, landmarks)
     }
@@ -87,7 +99,13 @@ impl Template {
     pub fn landmark_points(&self, positions: &[Point3<f64>]) -> Vec<Point3<f64>> {
         self.landmarks
             .iter()
-            .map(|&v| if v == u32::MAX { Point3::new(f64::NAN, f64::NAN, f64::NAN) } else { positions[v as usize] })
+            .map(|&v| {
+                if v == u32::MAX {
+                    Point3::new(f64::NAN, f64::NAN, f64::NAN)
+                } else {
+                    positions[v as usize]
+                }
+            })
             .collect()
     }
 
@@ -102,14 +120,19 @@ impl Template {
         let p = &self.mesh.positions;
         let lm = |i: usize| self.landmarks.get(i).copied().filter(|&v| v != u32::MAX);
         let group = |r: std::ops::Range<usize>| centroid(p, r.filter_map(lm));
-        let (Some(mouth), Some(eye_r), Some(eye_l), Some(chin)) = (group(60..68), group(36..42), group(42..48), group(8..9))
+        let (Some(mouth), Some(eye_r), Some(eye_l), Some(chin)) =
+            (group(60..68), group(36..42), group(42..48), group(8..9))
         else {
             return Regions::default();
         };
         let mut loops = boundary_loops(&self.mesh);
-        let dist = |l: &[u32], c: &Point3<f64>| centroid(p, l.iter().copied()).map_or(f64::INFINITY, |q| (q - c).norm());
+        let dist =
+            |l: &[u32], c: &Point3<f64>| centroid(p, l.iter().copied()).map_or(f64::INFINITY, |q| (q - c).norm());
         let take_nearest = |c: &Point3<f64>, loops: &mut Vec<Vec<u32>>| -> Option<Vec<u32>> {
-            let (i, _) = loops.iter().enumerate().min_by(|a, b| dist(a.1, c).total_cmp(&dist(b.1, c)))?;
+            let (i, _) = loops
+                .iter()
+                .enumerate()
+                .min_by(|a, b| dist(a.1, c).total_cmp(&dist(b.1, c)))?;
             Some(loops.remove(i))
         };
         let iod = (eye_l - eye_r).norm();
@@ -126,11 +149,17 @@ impl Template {
         let right = (eye_l - eye_r).normalize();
         let forward = right.cross(&up).normalize();
         if let Some(outer) = loops.iter().max_by_key(|l| l.len()) {
-            regions.neck_boundary = outer.iter().copied().filter(|&v| (p[v as usize] - chin).dot(&up) < -0.3 * iod).collect();
+            regions.neck_boundary = outer
+                .iter()
+                .copied()
+                .filter(|&v| (p[v as usize] - chin).dot(&up) < -0.3 * iod)
+                .collect();
         }
         if let (Some(ear_r), Some(ear_l)) = (group(0..1), group(16..17)) {
             let ears = ear_r + (ear_l - ear_r) * 0.5;
-            regions.back = (0..p.len() as u32).filter(|&v| (p[v as usize] - ears).dot(&forward) < -0.25 * iod).collect();
+            regions.back = (0..p.len() as u32)
+                .filter(|&v| (p[v as usize] - ears).dot(&forward) < -0.25 * iod)
+                .collect();
         }
         regions
     }

@@ -270,8 +270,17 @@ mod tests {
         assert!(!index.is_on_boundary(&hit));
         assert!((hit.distance - 2.0).abs() < 1e-12);
         assert!((index.normal_at(&hit) - Vector3::z()).norm() < 1e-12);
-        // Pruning by distance.
+        // Pruning by distance: found within the limit, not beyond it.
         assert!(index.closest_point_within(&Point3::new(0.8, 1.3, 2.0), 1.5).is_none());
+        for (q, limit) in [
+            (Point3::new(0.8, 1.3, 0.3), 1.0),
+            (Point3::new(1.1, 0.2, -0.2), 0.25),
+            (Point3::new(0.5, -0.2, 0.0), 0.5),
+        ] {
+            let exact = index.closest_point(&q).unwrap();
+            let within = index.closest_point_within(&q, limit);
+            assert_eq!(within, Some(exact), "{q} limit {limit}");
+        }
         assert!(index.closest_point(&Point3::new(f64::NAN, 0.0, 0.0)).is_none());
     }
 

@@ -171,7 +171,13 @@ fn torus(center: Point3<f64>, axis_u: Vector3<f64>, axis_v: Vector3<f64>, ring: 
 
 fn centroid(points: &[Point3<f64>], ids: &[u32], range: std::ops::Range<usize>) -> Point3<f64> {
     let n = range.len() as f64;
-    Point3::from(ids[range].iter().map(|&v| points[v as usize].coords).sum::<Vector3<f64>>() / n)
+    Point3::from(
+        ids[range]
+            .iter()
+            .map(|&v| points[v as usize].coords)
+            .sum::<Vector3<f64>>()
+            / n,
+    )
 }
 
 /// Builds the occluder meshes around a posed face (mm); `up`, `right` and
@@ -184,9 +190,19 @@ fn occluder_meshes(o: Occluder, face: &TriMesh, lm: &[u32], axes: &Rotation3<f64
     match o {
         Occluder::Hand => {
             let mouth = centroid(p, lm, 48..68);
-            vec![ellipsoid(mouth + fwd * 22.0 - up * 8.0, [right * 50.0, up * 38.0, fwd * 14.0], 16, 24)]
+            vec![ellipsoid(
+                mouth + fwd * 22.0 - up * 8.0,
+                [right * 50.0, up * 38.0, fwd * 14.0],
+                16,
+                24,
+            )]
         }
-        Occluder::EyeSphere => vec![ellipsoid(left_eye + fwd * 26.0, [right * 21.0, up * 21.0, fwd * 21.0], 16, 24)],
+        Occluder::EyeSphere => vec![ellipsoid(
+            left_eye + fwd * 26.0,
+            [right * 21.0, up * 21.0, fwd * 21.0],
+            16,
+            24,
+        )],
         Occluder::Glasses => {
             let mut v = Vec::new();
             for eye in [left_eye, right_eye] {
@@ -231,7 +247,10 @@ struct DepthImage {
 
 impl DepthImage {
     fn rasterise(surfaces: &[Surface], to_camera: &Rotation3<f64>, res: f64) -> DepthImage {
-        let cam: Vec<Vec<Point3<f64>>> = surfaces.iter().map(|s| s.mesh.positions.iter().map(|p| to_camera * p).collect()).collect();
+        let cam: Vec<Vec<Point3<f64>>> = surfaces
+            .iter()
+            .map(|s| s.mesh.positions.iter().map(|p| to_camera * p).collect())
+            .collect();
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         for c in &cam {
             for p in c {
@@ -254,10 +273,18 @@ impl DepthImage {
                 let [a, b, d] = t.map(|i| c[i as usize]);
                 let (x0, x1) = (a.x.min(b.x).min(d.x), a.x.max(b.x).max(d.x));
                 let (y0, y1) = (a.y.min(b.y).min(d.y), a.y.max(b.y).max(d.y));
-                let (i0, i1) = (((x0 - lo[0]) / res).ceil() as isize, ((x1 - lo[0]) / res).floor() as isize);
-                let (j0, j1) = (((y0 - lo[1]) / res).ceil() as isize, ((y1 - lo[1]) / res).floor() as isize);
+                let (i0, i1) = (
+                    ((x0 - lo[0]) / res).ceil() as isize,
+                    ((x1 - lo[0]) / res).floor() as isize,
+                );
+                let (j0, j1) = (
+                    ((y0 - lo[1]) / res).ceil() as isize,
+                    ((y1 - lo[1]) / res).floor() as isize,
+                );
+                // Counter-clockwise seen from the camera (+z) faces it; back faces are culled,
+                // so the open template shows holes, not its inside, at the eyes and mouth.
                 let area = (b.x - a.x) * (d.y - a.y) - (d.x - a.x) * (b.y - a.y);
-                if area.abs() < 1e-12 {
+                if area < 1e-12 {
                     continue;
                 }
                 for j in j0.max(0)..=j1.min(height as isize - 1) {
@@ -298,10 +325,16 @@ pub fn simulate(model: &IctModel, spec: &ScanSpec) -> SimulatedScan {
     let pose = Rotation3::from_euler_angles(rx, ry, rz);
     let shift = Vector3::from(spec.translation_mm);
     // The face in millimetres, posed.
-    let face_pts: Vec<Point3<f64>> =
-        model.face(&spec.identity, &weights).iter().map(|p| pose * Point3::from(p.coords * 10.0) + shift).collect();
+    let face_pts: Vec<Point3<f64>> = model
+        .face(&spec.identity, &weights)
+        .iter()
+        .map(|p| pose * Point3::from(p.coords * 10.0) + shift)
+        .collect();
     let face = TriMesh::new(face_pts.clone(), model.neutral.triangles.clone());
-    let mut surfaces = vec![Surface { mesh: face.clone(), face: true }];
+    let mut surfaces = vec![Surface {
+        mesh: face.clone(),
+        face: true,
+    }];
     for &o in &spec.occluders {
         for mesh in occluder_meshes(o, &face, &model.landmarks, &pose, &mut rng) {
             surfaces.push(Surface { mesh, face: false });
@@ -336,7 +369,11 @@ pub fn simulate(model: &IctModel, spec: &ScanSpec) -> SimulatedScan {
                 if img.depth[k].is_finite() {
                     id[k] = scan.positions.len() as u32;
                     let z = img.depth[k] + noise.sample(&mut rng);
-                    let c = Point3::new(img.origin[0] + i as f64 * img.res, img.origin[1] + j as f64 * img.res, z);
+                    let c = Point3::new(
+                        img.origin[0] + i as f64 * img.res,
+                        img.origin[1] + j as f64 * img.res,
+                        z,
+                    );
                     scan.positions.push(from_camera * c);
                 }
             }
@@ -344,7 +381,12 @@ pub fn simulate(model: &IctModel, spec: &ScanSpec) -> SimulatedScan {
         let jump = 3.0 * spec.resolution_mm + 1.0;
         for j in 0..img.height - 1 {
             for i in 0..img.width - 1 {
-                let k = [j * img.width + i, j * img.width + i + 1, (j + 1) * img.width + i + 1, (j + 1) * img.width + i];
+                let k = [
+                    j * img.width + i,
+                    j * img.width + i + 1,
+                    (j + 1) * img.width + i + 1,
+                    (j + 1) * img.width + i,
+                ];
                 for tri in [[k[0], k[1], k[2]], [k[0], k[2], k[3]]] {
                     if tri.iter().all(|&q| id[q] != u32::MAX) {
                         let d = tri.map(|q| img.depth[q]);
@@ -375,17 +417,36 @@ pub fn simulate(model: &IctModel, spec: &ScanSpec) -> SimulatedScan {
         }
     }
     // Drop the vertices no triangle kept (isolated grid samples).
-    let _ = crate::mesh::repair::repair(&mut scan, &crate::mesh::repair::RepairOptions {
-        remove_degenerate: false,
-        remove_duplicates: false,
-        split_non_manifold: false,
-        ..Default::default()
-    });
+    let _ = crate::mesh::repair::repair(
+        &mut scan,
+        &crate::mesh::repair::RepairOptions {
+            remove_degenerate: false,
+            remove_duplicates: false,
+            split_non_manifold: false,
+            ..Default::default()
+        },
+    );
+    // Seen means measured: the true point lies on the scan surface (within
+    // the depth noise), not merely in front of a hole's rim.
+    if let Ok(index) = crate::spatial::SurfaceIndex::new(&scan) {
+        let tol = 0.5 + 3.0 * spec.noise_mm;
+        let hits = index.closest_points(&face_pts, tol);
+        for (v, h) in hits.iter().enumerate() {
+            visible[v] &= h.is_some();
+        }
+    }
     let lm_noise = Normal::new(0.0, spec.landmark_noise_mm.max(0.0)).expect("finite noise");
     let landmarks: Vec<Point3<f64>> = model
         .landmarks
         .iter()
-        .map(|&v| face_pts[v as usize] + Vector3::new(lm_noise.sample(&mut rng), lm_noise.sample(&mut rng), lm_noise.sample(&mut rng)))
+        .map(|&v| {
+            face_pts[v as usize]
+                + Vector3::new(
+                    lm_noise.sample(&mut rng),
+                    lm_noise.sample(&mut rng),
+                    lm_noise.sample(&mut rng),
+                )
+        })
         .collect();
     let k = spec.unit.per_mm();
     let scale = |p: &Point3<f64>| Point3::from(p.coords * k);

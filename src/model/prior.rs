@@ -1,0 +1,360 @@
+//! A linear shape prior for registration: a mean face plus identity modes
+//! (coefficients ~ N(0, 1)) and expression blendshapes (weights in [0, 1]),
+//! on the template's topology, and its fit to a raw scan by model-space ICP
+//! (closest points on the scan alternated with a regularised linear solve
+//! and a similarity update). Registration starts from the fitted instance,
+//! so the non-rigid stage only has to recover what the prior cannot.
+//!
+//! The default prior, compiled into the library, is the ICT model truncated
+//! to its first 30 identity modes with all 53 expressions, stored as 16-bit
+//! integers per mode (`data/template/ict_prior.npz`, 2.8 MB; quantisation
+//! error below 6e-5 of each mode's largest offset).
+
+use super::ict::IctModel;
+use crate::io::IoError;
+use crate::io::npz::{NpyData, read_array_from, write_npz};
+use crate::mesh::TriMesh;
+use crate::mesh::geometry::{NormalWeighting, vertex_normals};
+use crate::rigid::{Similarity, umeyama};
+use crate::spatial::SurfaceIndex;
+use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, Status, Target};
+use nalgebra::{DMatrix, DVector, Point3};
+use std::path::Path;
+
+/// Mean shape and modes; every mode has one offset per vertex coordinate.
+#[derive(Clone, Debug)]
+pub struct ShapePrior {
+    pub mean: Vec<Point3<f64>>,
+    pub identity: Vec<Vec<f32>>,
+    pub expressions: Vec<Vec<f32>>,
+}
+
+fn quantise(modes: &[Vec<f32>]) -> (Vec<i16>, Vec<f32>) {
+    let mut data = Vec::new();
+    let mut scales = Vec::new();
+    for m in modes {
+        let scale = m.iter().fold(0.0f32, |a, x| a.max(x.abs())) / 32767.0;
+        let s = if scale > 0.0 { scale } else { 1.0 };
+        data.extend(m.iter().map(|x| (x / s).round() as i16));
+        scales.push(s);
+    }
+    (data, scales)
+}
+
+impl ShapePrior {
+    /// The ICT model's neutral face, its first `identity_modes` identity
+    /// modes and all its expression shapes.
+    pub fn from_ict(model: &IctModel, identity_modes: usize) -> ShapePrior {
+        ShapePrior {
+            mean: model.neutral.positions.clone(),
+            identity: model.identity.iter().take(identity_modes).cloned().collect(),
+            expressions: model.expressions.clone(),
+        }
+    }
+
+    /// The prior compiled into the library (see the module documentation).
+    pub fn default_ict() -> Result<ShapePrior, IoError> {
+        const DATA: &[u8] = include_bytes!("../../data/template/ict_prior.npz");
+        Self::read(|name| read_array_from(std::io::Cursor::new(DATA), name))
+    }
+
+    pub fn load(path: impl AsRef<Path>) -> Result<ShapePrior, IoError> {
+        let path = path.as_ref();
+        Self::read(|name| crate::io::npz::read_array(path, name))
+    }
+
+    fn read(get: impl Fn(&str) -> Result<crate::io::npz::Array, IoError>) -> Result<ShapePrior, IoError> {
+        let mean = get("mean")?;
+        let n3 = mean.data.len();
+        if n3 == 0 || n3 % 3 != 0 {
+            return Err(IoError::malformed("NPZ", "mean", "expected a (vertices, 3) array"));
+        }
+        let modes = |name: &str| -> Result<Vec<Vec<f32>>, IoError> {
+            let q = get(name)?;
+            let s = get(&format!("{name}_scale"))?;
+            if q.data.len() != s.data.len() * n3 {
+                return Err(IoError::malformed(
+                    "NPZ",
+                    name.to_string(),
+                    "mode count and scales disagree",
+                ));
+            }
+            Ok(q.data
+                .chunks_exact(n3)
+                .zip(&s.data)
+                .map(|(m, &sc)| m.iter().map(|&x| (x * sc) as f32).collect())
+                .collect())
+        };
+        Ok(ShapePrior {
+            mean: mean
+                .data
+                .chunks_exact(3)
+                .map(|c| Point3::new(c[0], c[1], c[2]))
+                .collect(),
+            identity: modes("identity")?,
+            expressions: modes("expression")?,
+        })
+    }
+
+    /// Writes the prior as `.npz` (mean as f32, modes as i16 with per-mode scales).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), IoError> {
+        let n = self.mean.len() as u64;
+        let mean: Vec<f32> = self
+            .mean
+            .iter()
+            .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
+            .collect();
+        let (id, id_s) = quantise(&self.identity);
+        let (ex, ex_s) = quantise(&self.expressions);
+        write_npz(
+            path.as_ref(),
+            &[
+                ("mean", vec![n, 3], NpyData::F32(&mean)),
+                ("identity", vec![self.identity.len() as u64, n, 3], NpyData::I16(&id)),
+                ("identity_scale", vec![id_s.len() as u64], NpyData::F32(&id_s)),
+                (
+                    "expression",
+                    vec![self.expressions.len() as u64, n, 3],
+                    NpyData::I16(&ex),
+                ),
+                ("expression_scale", vec![ex_s.len() as u64], NpyData::F32(&ex_s)),
+            ],
+        )
+    }
+
+    /// `mean + Σ identity_k a_k + Σ expression_j b_j`.
+    pub fn instance(&self, identity: &[f64], expression: &[f64]) -> Vec<Point3<f64>> {
+        let mut p: Vec<f64> = self.mean.iter().flat_map(|q| [q.x, q.y, q.z]).collect();
+        for (mode, &a) in self
+            .identity
+            .iter()
+            .zip(identity)
+            .chain(self.expressions.iter().zip(expression))
+        {
+            if a != 0.0 {
+                p.iter_mut().zip(mode).for_each(|(x, &m)| *x += a * m as f64);
+            }
+        }
+        p.chunks_exact(3).map(|c| Point3::new(c[0], c[1], c[2])).collect()
+    }
+}
+
+/// Settings of [`fit_prior`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct PriorFitOptions {
+    pub iterations: usize,
+    /// Use every `stride`-th vertex (plus the landmark vertices) in the solve.
+    pub stride: usize,
+    /// Expected residual per coordinate, as a fraction of the template's IOD:
+    /// the balance between data and prior.
+    pub noise_iod: f64,
+    /// Prior standard deviation of the expression weights.
+    pub expression_sigma: f64,
+    /// A landmark counts as this many vertices at the first iteration and
+    /// `landmark_weight[1]` at the last: landmarks carry annotation noise of
+    /// millimetres, so the surface takes over once it is close.
+    pub landmark_weight: [f64; 2],
+    /// Distance limit, in mean template edges, at the first and the last iteration.
+    pub distance_limit: [f64; 2],
+}
+
+impl Default for PriorFitOptions {
+    fn default() -> Self {
+        PriorFitOptions {
+            iterations: 20,
+            stride: 4,
+            noise_iod: 0.1,
+            expression_sigma: 0.5,
+            landmark_weight: [10.0, 0.2],
+            distance_limit: [10.0, 3.0],
+        }
+    }
+}
+
+/// A fitted prior instance.
+#[derive(Clone, Debug)]
+pub struct PriorFit {
+    pub identity: Vec<f64>,
+    pub expression: Vec<f64>,
+    /// Takes the prior's frame to the scan's.
+    pub similarity: Similarity,
+    /// The instance in the scan's frame and units.
+    pub positions: Vec<Point3<f64>>,
+}
+
+/// What the prior is fitted to.
+pub struct FitTarget<'a> {
+    pub scan: &'a SurfaceIndex,
+    /// Scan position of each landmark, in the template's landmark order (NaN: missing).
+    pub landmarks: &'a [Point3<f64>],
+    /// Mean template edge length in scan units (scales the distance limits).
+    pub edge: f64,
+}
+
+/// Fits `prior` to a scan (model-space ICP). `triangles` are the prior's
+/// (the template's) triangles, `landmarks[l]` the template vertex of
+/// landmark `l`; `initial` takes the prior's frame onto the scan (from the
+/// landmarks).
+pub fn fit_prior(
+    prior: &ShapePrior,
+    triangles: &[[u32; 3]],
+    landmarks: &[u32],
+    target: &FitTarget,
+    initial: &Similarity,
+    options: &PriorFitOptions,
+) -> PriorFit {
+    let (scan, scan_landmarks, edge) = (target.scan, target.landmarks, target.edge);
+    let n = prior.mean.len();
+    let (kid, kex) = (prior.identity.len(), prior.expressions.len());
+    let k = kid + kex;
+    let mut sample: Vec<usize> = (0..n).step_by(options.stride.max(1)).collect();
+    let lm_pairs: Vec<(usize, Point3<f64>)> = landmarks
+        .iter()
+        .zip(scan_landmarks)
+        .filter(|(v, q)| **v != u32::MAX && q.iter().all(|x| x.is_finite()))
+        .map(|(&v, q)| (v as usize, *q))
+        .collect();
+    sample.extend(lm_pairs.iter().map(|(v, _)| *v));
+    sample.sort_unstable();
+    sample.dedup();
+    let slot: std::collections::HashMap<usize, usize> = sample.iter().enumerate().map(|(r, &v)| (v, r)).collect();
+    // B restricted to the sample: 3|S| × k.
+    let mut b = DMatrix::<f64>::zeros(3 * sample.len(), k);
+    for (j, mode) in prior.identity.iter().chain(&prior.expressions).enumerate() {
+        for (r, &v) in sample.iter().enumerate() {
+            for c in 0..3 {
+                b[(3 * r + c, j)] = mode[3 * v + c] as f64;
+            }
+        }
+    }
+    let iod_template = crate::model::ict::inter_ocular_distance(
+        &landmarks
+            .iter()
+            .map(|&v| {
+                if v == u32::MAX {
+                    Point3::origin()
+                } else {
+                    prior.mean[v as usize]
+                }
+            })
+            .collect::<Vec<_>>(),
+    );
+    let sigma = options.noise_iod
+        * if iod_template.is_finite() && iod_template > 0.0 {
+            iod_template
+        } else {
+            1.0
+        };
+    let mut x = DVector::<f64>::zeros(k);
+    let mut t = *initial;
+    let mut mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
+    let rules = CorrespondenceRules::default();
+    for iter in 0..options.iterations {
+        let s = if options.iterations > 1 {
+            iter as f64 / (options.iterations - 1) as f64
+        } else {
+            1.0
+        };
+        let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
+        let lm_weight = options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
+        let inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..]);
+        mesh.positions = inst.iter().map(|p| t.apply(p)).collect();
+        let normals = vertex_normals(&mesh, NormalWeighting::Angle);
+        let q: Vec<Point3<f64>> = sample.iter().map(|&v| mesh.positions[v]).collect();
+        let qn: Vec<_> = sample.iter().map(|&v| normals[v]).collect();
+        let mut r = rules.clone();
+        r.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
+        let (corr, _) = correspondence::find(&q, &qn, &Target::Surface(scan), &r, edge, None);
+        // Rows: accepted closest points as point-to-plane residuals along the
+        // scan normal (tangential sliding costs nothing, which removes the bias
+        // of point-to-point closest points), plus a weak point-to-point pull and
+        // the landmarks; targets in the prior's frame.
+        let inv = t.inverse();
+        let mut rows_b: Vec<(DVector<f64>, f64)> = Vec::new(); // (row of B, residual), already weighted
+        let row_of = |r: usize, dir: &nalgebra::Vector3<f64>| -> DVector<f64> {
+            let mut out = DVector::<f64>::zeros(k);
+            for c in 0..3 {
+                if dir[c] != 0.0 {
+                    out += b.row(3 * r + c).transpose() * dir[c];
+                }
+            }
+            out
+        };
+        for (row, c) in corr.iter().enumerate() {
+            if c.status != Status::Accepted {
+                continue;
+            }
+            let v = sample[row];
+            let goal = inv.apply(&c.target);
+            let n = inv.apply_vector(&c.normal);
+            let sw = c.weight.sqrt();
+            rows_b.push((row_of(row, &n) * sw, n.dot(&(goal - prior.mean[v])) * sw));
+            let pw = (0.1 * c.weight).sqrt();
+            for axis in 0..3 {
+                let e = nalgebra::Vector3::ith(axis, 1.0);
+                rows_b.push((row_of(row, &e) * pw, (goal[axis] - prior.mean[v][axis]) * pw));
+            }
+        }
+        for (v, q) in &lm_pairs {
+            let goal = inv.apply(q);
+            let sw = lm_weight.sqrt();
+            for axis in 0..3 {
+                let e = nalgebra::Vector3::ith(axis, 1.0);
+                rows_b.push((row_of(slot[v], &e) * sw, (goal[axis] - prior.mean[*v][axis]) * sw));
+            }
+        }
+        let mut bw = DMatrix::<f64>::zeros(rows_b.len(), k);
+        let mut rw = DVector::<f64>::zeros(rows_b.len());
+        for (i, (r, y)) in rows_b.iter().enumerate() {
+            bw.row_mut(i).copy_from(&r.transpose());
+            rw[i] = *y;
+        }
+        let bt = bw.transpose();
+        let mut normal = &bt * &bw;
+        let rhs = &bt * &rw;
+        for j in 0..k {
+            let prior_sd = if j < kid { 1.0 } else { options.expression_sigma };
+            normal[(j, j)] += sigma * sigma / (prior_sd * prior_sd);
+        }
+        if let Some(sol) = normal.cholesky().map(|c| c.solve(&rhs)) {
+            x = sol;
+            for j in kid..k {
+                x[j] = x[j].clamp(0.0, 1.0);
+            }
+        }
+        // Similarity update from the accepted pairs and the landmarks.
+        let inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..]);
+        let mut src = Vec::new();
+        let mut dst = Vec::new();
+        let mut ww = Vec::new();
+        for (row, c) in corr.iter().enumerate() {
+            if c.status == Status::Accepted {
+                src.push(inst[sample[row]]);
+                dst.push(c.target);
+                ww.push(c.weight);
+            }
+        }
+        for (v, q) in &lm_pairs {
+            src.push(inst[*v]);
+            dst.push(*q);
+            ww.push(lm_weight);
+        }
+        // Rotation and translation only: size is the identity modes' business
+        // (the first ICT mode is mostly scale), so the landmark scale stays.
+        let scaled: Vec<Point3<f64>> = src.iter().map(|p| Point3::from(p.coords * t.scale)).collect();
+        if let Ok(u) = umeyama(&scaled, &dst, Some(&ww), false) {
+            t = Similarity {
+                scale: t.scale,
+                rotation: u.rotation,
+                translation: u.translation,
+            };
+        }
+    }
+    let inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..]);
+    PriorFit {
+        identity: x.as_slice()[..kid].to_vec(),
+        expression: x.as_slice()[kid..].to_vec(),
+        similarity: t,
+        positions: inst.iter().map(|p| t.apply(p)).collect(),
+    }
+}
