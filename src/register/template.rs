@@ -113,8 +113,8 @@ impl Template {
     /// nearest the inner-lip landmarks (60-67) is the mouth, the loops nearest
     /// each eye's landmarks are the eye holes, and the longest remaining loop
     /// is the outer rim, whose part below the chin is the neck boundary. The
-    /// back region is what lies behind the ears (the jaw-line ends 0 and 16),
-    /// relative to the face's forward direction. Regions stay empty where the
+    /// back region is what lies behind the ears (the jaw-line ends 0 and 16)
+    /// and above the ear lobes, relative to the face's forward direction. Regions stay empty where the
     /// template lacks the landmarks to decide.
     pub fn detect_regions(&self) -> Regions {
         let p = &self.mesh.positions;
@@ -145,20 +145,38 @@ impl Template {
                 regions.eye_loops.push(e);
             }
         }
-        let up = ((eye_l + (eye_r - eye_l) * 0.5) - mouth).normalize();
+        // A head frame: right from the eyes; forward from the ears (jaw-line
+        // ends) to the nose tip, made orthogonal to right; vertical from the
+        // chin to the eyes.
         let right = (eye_l - eye_r).normalize();
-        let forward = right.cross(&up).normalize();
+        let ears = match (group(0..1), group(16..17), group(30..31)) {
+            (Some(a), Some(b), Some(nose)) => Some((a + (b - a) * 0.5, nose)),
+            _ => None,
+        };
+        let forward = match ears {
+            Some((mid, nose)) => {
+                let f = nose - mid;
+                (f - right * f.dot(&right)).normalize()
+            }
+            None => right.cross(&((eye_l + (eye_r - eye_l) * 0.5) - mouth)).normalize(),
+        };
+        let vertical = ((eye_l + (eye_r - eye_l) * 0.5) - chin).normalize();
         if let Some(outer) = loops.iter().max_by_key(|l| l.len()) {
+            // Below the chin along the face's vertical (eyes to chin), which the
+            // back cut of the rim, high behind the head, never is.
             regions.neck_boundary = outer
                 .iter()
                 .copied()
-                .filter(|&v| (p[v as usize] - chin).dot(&up) < -0.3 * iod)
+                .filter(|&v| (p[v as usize] - chin).dot(&vertical) < -0.3 * iod)
                 .collect();
         }
-        if let (Some(ear_r), Some(ear_l)) = (group(0..1), group(16..17)) {
-            let ears = ear_r + (ear_l - ear_r) * 0.5;
+        if let Some((ears, _)) = ears {
+            // Behind the ears and above the ear lobes (the neck is not the back of the head).
             regions.back = (0..p.len() as u32)
-                .filter(|&v| (p[v as usize] - ears).dot(&forward) < -0.25 * iod)
+                .filter(|&v| {
+                    let q = p[v as usize];
+                    (q - ears).dot(&forward) < -0.25 * iod && (q - ears).dot(&vertical) > -0.6 * iod
+                })
                 .collect();
         }
         regions
@@ -182,7 +200,14 @@ mod tests {
         let p = &t.mesh.positions;
         let chin = p[t.landmarks[8] as usize];
         assert!(r.neck_boundary.iter().all(|&v| p[v as usize].y < chin.y));
-        let ear_z = p[t.landmarks[0] as usize].z.min(p[t.landmarks[16] as usize].z);
-        assert!(r.back.iter().all(|&v| p[v as usize].z < ear_z));
+        // Behind the ears on the whole (z is the template's forward axis; the
+        // detection's frame follows the landmarks and tilts), nowhere near the face.
+        let ear_z = 0.5 * (p[t.landmarks[0] as usize].z + p[t.landmarks[16] as usize].z);
+        let iod = crate::model::ict::inter_ocular_distance(&t.landmark_points(p));
+        let mean_z = r.back.iter().map(|&v| p[v as usize].z).sum::<f64>() / r.back.len() as f64;
+        let nose_z = p[t.landmarks[30] as usize].z;
+        assert!(r.back.iter().all(|&v| p[v as usize].z < nose_z - iod));
+        assert!(t.landmarks.iter().all(|l| !r.back.contains(l)));
+        assert!(mean_z < ear_z - 0.4 * iod, "{mean_z} vs ears {ear_z}");
     }
 }
