@@ -108,6 +108,11 @@
 #define MF_VERSION_PATCH 0
 
 /**
+ * The seven prototypic expressions, as mixes of the ARKit shapes.
+ */
+typedef struct Expression Expression;
+
+/**
  * A triangle mesh owned by the library. Create it with `mf_mesh_create`,
  * `mf_mesh_load` or `mf_mesh_clone`; free it with `mf_mesh_destroy`.
  *
@@ -122,11 +127,24 @@ typedef struct mf_mesh mf_mesh;
 typedef struct mf_point_index mf_point_index;
 
 /**
+ * A registration result.
+ */
+typedef struct mf_registration mf_registration;
+
+/**
  * An exact closest-point index over a mesh (a bounding-volume hierarchy),
  * independent of the mesh it was built from. Read-only after creation:
  * queries may run concurrently from any number of threads.
  */
 typedef struct mf_surface_index mf_surface_index;
+
+/**
+ * A registration template: mesh, landmark vertices, regions (neck, back of
+ * the head, mouth and eye loops, found automatically) and optionally a
+ * shape prior on its topology. Read-only after creation: one template may
+ * serve registrations on several threads at once.
+ */
+typedef struct mf_template mf_template;
 
 /**
  * The result of every fallible call: `MF_OK` (0) or one of the `MF_ERROR_*`
@@ -303,6 +321,67 @@ typedef struct mf_topology_info {
  * Which Laplacian, see `mf_mesh_laplacian`.
  */
 typedef int32_t mf_laplacian_kind;
+
+/**
+ * Progress callback: `fraction` in [0, 1]; return non-zero to cancel. Called
+ * on the registering thread.
+ */
+typedef int32_t (*mf_progress_fn)(void *user_data, double fraction);
+
+/**
+ * Registration options; initialise with `mf_registration_options_default`.
+ */
+typedef struct mf_registration_options {
+  uint32_t struct_size;
+  /**
+   * Non-zero: start from the template's shape prior fitted to the scan (when it has one).
+   */
+  int32_t use_prior;
+  /**
+   * Stiffness of the first and last stage; `stages` values geometrically in between.
+   */
+  double stiffness_first;
+  double stiffness_last;
+  uint32_t stages;
+  uint32_t iterations_per_stage;
+  /**
+   * Non-zero to enable each of the paper's constraints.
+   */
+  int32_t neck_plane;
+  int32_t back_shell;
+  int32_t mouth_curve;
+  /**
+   * Optional progress callback and its user data.
+   */
+  mf_progress_fn progress;
+  void *user_data;
+} mf_registration_options;
+
+/**
+ * Quality and cost of a registration. Set `struct_size`.
+ */
+typedef struct mf_registration_metrics {
+  uint32_t struct_size;
+  /**
+   * Inter-ocular distance used for the percentages (scan units).
+   */
+  double iod;
+  double feature_point_error;
+  double feature_point_error_percent_iod;
+  double point_to_surface_mean;
+  double point_to_surface_median;
+  double point_to_surface_percent_iod;
+  /**
+   * Vertices with a valid correspondence at the end (`v_corresp`).
+   */
+  size_t corresponded;
+  size_t scan_vertices_removed;
+  size_t iterations;
+  double seconds_total;
+  double seconds_correspondences;
+  double seconds_factorisation;
+  double seconds_solves;
+} mf_registration_metrics;
 
 /**
  * `x ↦ scale · R x + t`, with `R` a proper rotation stored row-major
@@ -502,6 +581,21 @@ typedef struct mf_correspondence_report {
 #define MF_AREAS_BARYCENTRIC 1
 
 /**
+ * Registration was cancelled by the progress callback.
+ */
+#define MF_ERROR_CANCELLED 9
+
+/**
+ * The scan does not overlap the aligned template (no correspondence at all).
+ */
+#define MF_ERROR_NO_OVERLAP 10
+
+/**
+ * The registration diverged or its linear system was singular.
+ */
+#define MF_ERROR_NOT_CONVERGED 11
+
+/**
  * No closest point (non-finite query, or none within the distance limit).
  */
 #define MF_FEATURE_NONE 0
@@ -594,6 +688,8 @@ typedef struct mf_correspondence_report {
  * `int32_t` indices (negative values are rejected).
  */
 #define MF_INDEX_INT32 2
+
+
 
 #ifdef __cplusplus
 extern "C" {
@@ -849,6 +945,109 @@ mf_status mf_mesh_laplacian(const struct mf_mesh *mesh,
                             size_t nnz_capacity,
                             size_t *rows,
                             size_t *nnz);
+
+/**
+ * The built-in template: the ICT neutral face (centimetres, 9,409
+ * vertices), its iBUG-68 landmark vertices, and the ICT shape prior.
+ *
+ * # Safety
+ * `out` writable.
+ */
+mf_status mf_template_create_default(struct mf_template **out);
+
+/**
+ * A template from a mesh (copied) and its landmark vertices (`count`
+ * indices in iBUG-68 order, `UINT32_MAX` where the template has none), with
+ * no shape prior.
+ *
+ * # Safety
+ * `mesh` valid; `landmark_vertices` holds `count` entries.
+ */
+mf_status mf_template_create(const struct mf_mesh *mesh,
+                             const uint32_t *landmark_vertices,
+                             size_t count,
+                             struct mf_template **out);
+
+/**
+ * Frees a template (NULL accepted).
+ *
+ * # Safety
+ * `template` NULL or a live handle.
+ */
+void mf_template_destroy(struct mf_template *template_);
+
+/**
+ * A copy of the template's mesh, and its landmark count (either output may be NULL).
+ *
+ * # Safety
+ * `template` valid; outputs NULL or writable.
+ */
+mf_status mf_template_mesh(const struct mf_template *template_,
+                           struct mf_mesh **mesh,
+                           size_t *landmarks);
+
+/**
+ * Fills `options` with the defaults (the paper's constraints on, prior on,
+ * stiffness 100 to 1 in 5 stages of 3 iterations, no callback).
+ *
+ * # Safety
+ * `options` writable.
+ */
+mf_status mf_registration_options_default(struct mf_registration_options *options);
+
+/**
+ * Registers the template onto `scan` (its own frame and units) given the
+ * scan's landmarks in the template's landmark order (NaN for missing ones;
+ * at least 3, not collinear). `options` NULL means defaults. On success
+ * `*out` owns the result.
+ *
+ * # Safety
+ * Handles valid; `scan_landmarks` as documented; `options` NULL or initialised.
+ */
+mf_status mf_register(const struct mf_template *template_,
+                      const struct mf_mesh *scan,
+                      struct mf_points_view scan_landmarks,
+                      const struct mf_registration_options *options,
+                      struct mf_registration **out);
+
+/**
+ * Frees a registration result (NULL accepted).
+ *
+ * # Safety
+ * `registration` NULL or a live handle.
+ */
+void mf_registration_destroy(struct mf_registration *registration);
+
+/**
+ * The registered mesh (template topology, scan frame and units) as a new mesh handle.
+ *
+ * # Safety
+ * `registration` valid; `out` writable.
+ */
+mf_status mf_registration_mesh(const struct mf_registration *registration, struct mf_mesh **out);
+
+/**
+ * Per template vertex: `flags[i]` = 1 when vertex `i` has a valid
+ * correspondence at the end (`v_corresp`), and `distances[i]` its distance
+ * to the scan surface (scan units). Either array may be NULL; each holds
+ * `count` = template vertex count entries.
+ *
+ * # Safety
+ * `registration` valid; arrays NULL or writable for `count` entries.
+ */
+mf_status mf_registration_vertices(const struct mf_registration *registration,
+                                   uint8_t *flags,
+                                   double *distances,
+                                   size_t count);
+
+/**
+ * The quality metrics and timings of a registration.
+ *
+ * # Safety
+ * `registration` valid; `out` writable with `struct_size` set.
+ */
+mf_status mf_registration_get_metrics(const struct mf_registration *registration,
+                                      struct mf_registration_metrics *out);
 
 /**
  * The weighted least-squares similarity taking `src[i]` onto `dst[i]`

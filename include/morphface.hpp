@@ -351,6 +351,69 @@ inline mf_similarity icp(const mf_points_view& source, const SurfaceIndex& targe
     return t;
 }
 
+/** A registration template (mesh, landmark vertices, regions, optional shape prior). */
+class Template {
+public:
+    /** The built-in ICT neutral face with its 68 landmarks and the ICT shape prior. */
+    static Template default_ict() {
+        Template t;
+        check(mf_template_create_default(&t.h_));
+        return t;
+    }
+    /** A template from a mesh and its landmark vertices (UINT32_MAX where there is none). */
+    Template(const Mesh& mesh, const std::vector<std::uint32_t>& landmarks) {
+        check(mf_template_create(mesh.get(), landmarks.data(), landmarks.size(), &h_));
+    }
+    Template(Template&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    Template(const Template&) = delete;
+    Template& operator=(const Template&) = delete;
+    ~Template() { mf_template_destroy(h_); }
+    const mf_template* get() const noexcept { return h_; }
+
+private:
+    Template() = default;
+    mf_template* h_ = nullptr;
+};
+
+/** The result of a registration. */
+class Registration {
+public:
+    explicit Registration(mf_registration* adopt) noexcept : h_(adopt) {}
+    Registration(Registration&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    Registration(const Registration&) = delete;
+    Registration& operator=(const Registration&) = delete;
+    ~Registration() { mf_registration_destroy(h_); }
+    /** Template topology, in the scan's frame and units. */
+    Mesh mesh() const {
+        mf_mesh* m = nullptr;
+        check(mf_registration_mesh(h_, &m));
+        return Mesh(m);
+    }
+    /** v_corresp: one flag per template vertex. */
+    std::vector<std::uint8_t> corresponded(std::size_t vertices) const {
+        std::vector<std::uint8_t> f(vertices);
+        check(mf_registration_vertices(h_, f.data(), nullptr, f.size()));
+        return f;
+    }
+    mf_registration_metrics metrics() const {
+        mf_registration_metrics m{};
+        m.struct_size = sizeof m;
+        check(mf_registration_get_metrics(h_, &m));
+        return m;
+    }
+
+private:
+    mf_registration* h_ = nullptr;
+};
+
+/** Registers `templ` onto `scan` given the scan's landmarks in the template's order. */
+inline Registration register_scan(const Template& templ, const Mesh& scan, const std::vector<Point>& landmarks,
+                                  const mf_registration_options* options = nullptr) {
+    mf_registration* r = nullptr;
+    check(mf_register(templ.get(), scan.get(), points_view(landmarks), options, &r));
+    return Registration(r);
+}
+
 /** Landmarks from a file (text x y z, .pp, .lm3, .bnd); missing ones are NaN. */
 inline std::vector<Point> load_landmarks(const std::string& path) {
     std::size_t n = 0;

@@ -108,6 +108,37 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Registers the face template onto a scan (the paper's method): the
+    /// template is brought into dense correspondence with the scan and
+    /// written in template topology, in the scan's frame and units.
+    ///
+    /// Scan landmarks: one `x y z` per line in iBUG-68 order (`nan nan nan`
+    /// for a missing point). Template landmarks: one vertex index per line.
+    /// Without --template, the built-in ICT neutral face is used, with the
+    /// built-in ICT shape prior.
+    ///
+    /// Example: morphface register --scan S.ply --scan-landmarks S.txt --out R.ply --report R.json
+    Register {
+        #[arg(long)]
+        scan: PathBuf,
+        #[arg(long)]
+        scan_landmarks: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, requires = "template_landmarks")]
+        template: Option<PathBuf>,
+        #[arg(long)]
+        template_landmarks: Option<PathBuf>,
+        /// Write the metrics, v_corresp count and timings as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Also write the indices of the corresponded vertices (v_corresp), one per line.
+        #[arg(long)]
+        corresponded: Option<PathBuf>,
+        /// Do not use the shape prior (plain template start).
+        #[arg(long)]
+        no_prior: bool,
+    },
     /// Converts between mesh formats (by extension). The input may also be an
     /// ICT-style .npz archive, whose neutral face is read.
     ///
@@ -144,6 +175,25 @@ fn main() -> ExitCode {
         Command::Inspect { mesh, json } => inspect(&mesh, json),
         Command::Laplacian { mesh, kind, out } => write_laplacian(&mesh, kind, &out),
         Command::Closest { mesh, points, out } => closest(&mesh, &points, &out),
+        Command::Register {
+            scan,
+            scan_landmarks,
+            out,
+            template,
+            template_landmarks,
+            report,
+            corresponded,
+            no_prior,
+        } => register(
+            &scan,
+            &scan_landmarks,
+            &out,
+            template.as_deref(),
+            template_landmarks.as_deref(),
+            report.as_deref(),
+            corresponded.as_deref(),
+            no_prior,
+        ),
         Command::MakePrior {
             model,
             identity_modes,
@@ -558,6 +608,115 @@ fn synth(
         s.visible.iter().filter(|v| **v).count(),
         s.visible.len(),
         s.iod
+    );
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn register(
+    scan_path: &Path,
+    scan_landmarks: &Path,
+    out: &Path,
+    template: Option<&Path>,
+    template_landmarks: Option<&Path>,
+    report: Option<&Path>,
+    corresponded: Option<&Path>,
+    no_prior: bool,
+) -> Result<()> {
+    use morphface::model::prior::ShapePrior;
+    use morphface::register::{RegistrationOptions, Template, register_with_prior};
+    let (template, prior) = match (template, template_landmarks) {
+        (Some(m), Some(l)) => (Template::from_files(m, l).map_err(|e| format!("template: {e}"))?, None),
+        _ => {
+            let prior = if no_prior {
+                None
+            } else {
+                Some(ShapePrior::default_ict().map_err(|e| e.to_string())?)
+            };
+            (Template::default_ict().map_err(|e| e.to_string())?, prior)
+        }
+    };
+    let mut scan = load(scan_path)?;
+    let repair = morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
+    let lm = io::landmarks::read_landmarks(scan_landmarks).map_err(|e| e.to_string())?;
+    // Fewer landmarks than the template's (e.g. 51 = iBUG 17-67 without the jaw):
+    // a file of 51 points is taken as landmarks 17-67.
+    let mut points = lm.points.clone();
+    if points.len() == 51 && template.landmarks.len() == 68 {
+        let mut full = vec![nalgebra::Point3::new(f64::NAN, f64::NAN, f64::NAN); 17];
+        full.extend(points);
+        points = full;
+    }
+    if points.len() != template.landmarks.len() {
+        return Err(format!(
+            "{}: {} landmarks, but the template has {} (give all in iBUG-68 order, nan nan nan for missing ones)",
+            scan_landmarks.display(),
+            points.len(),
+            template.landmarks.len()
+        ));
+    }
+    let r = register_with_prior(
+        &template,
+        prior.as_ref(),
+        &scan,
+        &points,
+        &RegistrationOptions::default(),
+    )
+    .map_err(|e| format!("registration failed: {e}"))?;
+    io::write_mesh(out, &r.mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
+    if let Some(path) = corresponded {
+        let text: String = r
+            .corresponded
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c)
+            .map(|(i, _)| format!("{i}\n"))
+            .collect();
+        io::write_atomically(path, |w| w.write_all(text.as_bytes()).map_err(io::IoError::stream))
+            .map_err(|e| e.to_string())?;
+    }
+    #[derive(Serialize)]
+    struct Report<'a> {
+        scan: String,
+        scan_repair: &'a morphface::mesh::repair::RepairReport,
+        scan_vertices_removed_as_non_face: usize,
+        landmark_inliers: usize,
+        landmarks_given: usize,
+        corresponded_vertices: usize,
+        template_vertices: usize,
+        metrics: &'a morphface::register::Metrics,
+        timings: &'a morphface::register::Timings,
+        iterations: &'a [morphface::register::IterationLog],
+        used_prior: bool,
+    }
+    let rep = Report {
+        scan: scan_path.display().to_string(),
+        scan_repair: &repair,
+        scan_vertices_removed_as_non_face: r.scan_vertices_removed,
+        landmark_inliers: r.landmark_inliers.iter().filter(|x| **x).count(),
+        landmarks_given: points.iter().filter(|p| p.iter().all(|x| x.is_finite())).count(),
+        corresponded_vertices: r.metrics.corresponded,
+        template_vertices: r.mesh.vertex_count(),
+        metrics: &r.metrics,
+        timings: &r.timings,
+        iterations: &r.log,
+        used_prior: prior.is_some(),
+    };
+    let json = serde_json::to_string_pretty(&rep).map_err(|e| e.to_string())?;
+    if let Some(path) = report {
+        io::write_atomically(path, |w| w.write_all(json.as_bytes()).map_err(io::IoError::stream))
+            .map_err(|e| e.to_string())?;
+    }
+    eprintln!(
+        "registered {} -> {}: {} corresponded vertices, feature-point error {:.3} ({:.2} % IOD), point-to-surface mean {:.4} ({:.2} % IOD), {:.2} s",
+        scan_path.display(),
+        out.display(),
+        r.metrics.corresponded,
+        r.metrics.feature_point_error,
+        r.metrics.feature_point_error_percent_iod,
+        r.metrics.point_to_surface_mean,
+        r.metrics.point_to_surface_percent_iod,
+        r.timings.total
     );
     Ok(())
 }

@@ -18,6 +18,7 @@
 
 pub mod landmarks;
 pub mod mesh;
+pub mod register;
 pub mod rigid;
 pub mod spatial;
 pub mod status;

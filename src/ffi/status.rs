@@ -149,6 +149,9 @@ pub extern "C" fn mf_status_name(status: mf_status) -> *const c_char {
         MF_ERROR_IO => b"MF_ERROR_IO\0",
         MF_ERROR_PARSE => b"MF_ERROR_PARSE\0",
         MF_ERROR_UNSUPPORTED => b"MF_ERROR_UNSUPPORTED\0",
+        super::register::MF_ERROR_CANCELLED => b"MF_ERROR_CANCELLED\0",
+        super::register::MF_ERROR_NO_OVERLAP => b"MF_ERROR_NO_OVERLAP\0",
+        super::register::MF_ERROR_NOT_CONVERGED => b"MF_ERROR_NOT_CONVERGED\0",
         MF_ERROR_INTERNAL => b"MF_ERROR_INTERNAL\0",
         _ => b"MF_UNKNOWN_STATUS\0",
     };

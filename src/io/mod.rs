@@ -124,7 +124,7 @@ impl IoError {
     }
 
     /// An I/O error from a stream whose file name is not known here.
-    pub(crate) fn stream(source: std::io::Error) -> Self {
+    pub fn stream(source: std::io::Error) -> Self {
         IoError::Os {
             path: PathBuf::from("<stream>"),
             source,

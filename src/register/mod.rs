@@ -110,6 +110,8 @@ pub enum RegisterError {
     NoOverlap,
     #[error("the registration diverged (non-finite vertices at stage {stage})")]
     Diverged { stage: usize },
+    #[error("the registration was cancelled")]
+    Cancelled,
     #[error("{0}")]
     Invalid(String),
 }
@@ -252,6 +254,30 @@ pub fn register_with_prior(
     scan_landmarks: &[Point3<f64>],
     options: &RegistrationOptions,
 ) -> Result<Registration, RegisterError> {
+    register_with_progress(template, prior, scan, scan_landmarks, options, &mut |_| true)
+}
+
+/// Like [`register_with_prior`], reporting progress (fraction in [0, 1])
+/// after each step; `progress` returning false cancels the registration
+/// ([`RegisterError::Cancelled`]).
+pub fn register_with_progress(
+    template: &Template,
+    prior: Option<&ShapePrior>,
+    scan: &TriMesh,
+    scan_landmarks: &[Point3<f64>],
+    options: &RegistrationOptions,
+    progress: &mut dyn FnMut(f64) -> bool,
+) -> Result<Registration, RegisterError> {
+    let total_steps = (options.stiffness.len() * options.iterations_per_stage + 3) as f64;
+    let mut step = 0.0;
+    let mut tick = |progress: &mut dyn FnMut(f64) -> bool| {
+        step += 1.0;
+        if progress((step / total_steps).min(1.0)) {
+            Ok(())
+        } else {
+            Err(RegisterError::Cancelled)
+        }
+    };
     let t_start = Instant::now();
     let mut timings = Timings::default();
     scan.validate().map_err(RegisterError::Scan)?;
@@ -302,6 +328,7 @@ pub fn register_with_prior(
     }
     let scan_index = SurfaceIndex::new(&work_scan).map_err(RegisterError::Scan)?;
     timings.cleaning = t.elapsed().as_secs_f64();
+    tick(progress)?;
     // Optional: start from the prior's best instance instead of the rigid template.
     let t = Instant::now();
     let mut rigid = rigid;
@@ -330,6 +357,7 @@ pub fn register_with_prior(
         rigid = fit.positions;
     }
     timings.prior = t.elapsed().as_secs_f64();
+    tick(progress)?;
 
     // 3. Operators, fixed for the whole registration.
     let t = Instant::now();
@@ -494,6 +522,7 @@ pub fn register_with_prior(
                 mean_distance: report.mean_accepted_distance,
                 max_move,
             });
+            tick(progress)?;
             if max_move < 1e-3 * edge {
                 break;
             }

@@ -1,0 +1,96 @@
+// Registration through the C ABI: the same mesh as the Rust path (the
+// morphface program), progress and cancellation, and bad input.
+#include "test_support.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+namespace {
+
+const std::string kScan = support::data_dir() + "/scans/james/james.obj";
+const std::string kLandmarks = support::data_dir() + "/scans/james/james_landmarks_ibug68.txt";
+
+TEST(Register, CApiGivesTheSameMeshAsTheRustPath) {
+    const auto templ = morphface::Template::default_ict();
+    auto scan = morphface::Mesh::load(kScan);
+    scan.repair();  // as `morphface register` does
+    const auto lm = morphface::load_landmarks(kLandmarks);
+    const auto r = morphface::register_scan(templ, scan, lm);
+    const auto ours = r.mesh().vertices();
+    const auto m = r.metrics();
+    std::printf("  C API: %zu corresponded, feature-point error %.2f %% IOD, point-to-surface %.2f %% IOD, %.2f s\n",
+                m.corresponded, m.feature_point_error_percent_iod, m.point_to_surface_percent_iod, m.seconds_total);
+    EXPECT_GT(m.corresponded, ours.size() / 2);
+    EXPECT_LT(m.point_to_surface_percent_iod, 2.0);
+
+    const auto out = (std::filesystem::temp_directory_path() / ("morphface-reg-" + std::to_string(::getpid()) + ".ply")).string();
+    const std::string cmd = std::string(MORPHFACE_CLI) + " register --scan '" + kScan + "' --scan-landmarks '" + kLandmarks +
+                            "' --out '" + out + "' 2>/dev/null";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    const auto rust = morphface::Mesh::load(out).vertices();
+    std::filesystem::remove(out);
+    ASSERT_EQ(rust.size(), ours.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < ours.size(); ++i) worst = std::max(worst, support::max_abs_diff(ours[i], rust[i]));
+    EXPECT_EQ(worst, 0.0) << "deterministic: the same mesh to the bit";
+}
+
+extern "C" int cancel_after(void* user, double fraction) {
+    auto* calls = static_cast<int*>(user);
+    ++*calls;
+    return fraction > 0.3 ? 1 : 0;
+}
+
+TEST(Register, ProgressAndCancellation) {
+    const auto templ = morphface::Template::default_ict();
+    auto scan = morphface::Mesh::load(kScan);
+    const auto lm = morphface::load_landmarks(kLandmarks);
+    mf_registration_options o;
+    ASSERT_EQ(mf_registration_options_default(&o), MF_OK);
+    int calls = 0;
+    o.progress = cancel_after;
+    o.user_data = &calls;
+    mf_registration* r = nullptr;
+    EXPECT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(lm), &o, &r), MF_ERROR_CANCELLED);
+    EXPECT_EQ(r, nullptr);
+    EXPECT_GT(calls, 1);
+}
+
+TEST(Register, BadInput) {
+    const auto templ = morphface::Template::default_ict();
+    auto scan = morphface::Mesh::load(kScan);
+    auto lm = morphface::load_landmarks(kLandmarks);
+    mf_registration* r = nullptr;
+    EXPECT_EQ(mf_register(nullptr, scan.get(), morphface::points_view(lm), nullptr, &r), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_register(templ.get(), nullptr, morphface::points_view(lm), nullptr, &r), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(lm), nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
+    std::vector<morphface::Point> few(lm.begin(), lm.begin() + 10);
+    EXPECT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(few), nullptr, &r), MF_ERROR_INVALID_ARGUMENT);
+    std::vector<morphface::Point> nan(68, {NAN, NAN, NAN});
+    EXPECT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(nan), nullptr, &r), MF_ERROR_DEGENERATE);
+    // The scan moved far away from its landmarks: nothing corresponds.
+    auto v = scan.vertices();
+    for (auto& p : v) p[0] += 1e5;
+    auto far = scan;
+    far.set_vertices(morphface::points_view(v));
+    EXPECT_EQ(mf_register(templ.get(), far.get(), morphface::points_view(lm), nullptr, &r), MF_ERROR_NO_OVERLAP);
+    mf_registration_options o;
+    ASSERT_EQ(mf_registration_options_default(&o), MF_OK);
+    o.stages = 0;
+    EXPECT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(lm), &o, &r), MF_ERROR_INVALID_ARGUMENT);
+    o = mf_registration_options{};
+    EXPECT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(lm), &o, &r), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_EQ(r, nullptr);
+    mf_template* t = nullptr;
+    const std::uint32_t bad_lm[] = {0, 999999};
+    EXPECT_EQ(mf_template_create(scan.get(), bad_lm, 2, &t), MF_ERROR_INVALID_MESH);
+    EXPECT_EQ(mf_template_create(nullptr, bad_lm, 2, &t), MF_ERROR_NULL_ARGUMENT);
+    mf_template_destroy(nullptr);
+    mf_registration_destroy(nullptr);
+    mf_registration_metrics m{};
+    EXPECT_EQ(mf_registration_get_metrics(nullptr, &m), MF_ERROR_NULL_ARGUMENT);
+}
+
+}  // namespace

@@ -1,0 +1,407 @@
+//! Templates and non-rigid registration.
+
+use super::mesh::mf_mesh;
+use super::status::{FfiError, MF_ERROR_BUFFER_TOO_SMALL, boundary, mf_status};
+use super::views::{mf_points_view, read_points};
+use super::{out_ptr, reference};
+use crate::model::prior::ShapePrior;
+use crate::register::{RegisterError, Registration, RegistrationOptions, Template, register_with_progress};
+use std::ffi::c_void;
+
+/// Registration was cancelled by the progress callback.
+pub const MF_ERROR_CANCELLED: mf_status = 9;
+/// The scan does not overlap the aligned template (no correspondence at all).
+pub const MF_ERROR_NO_OVERLAP: mf_status = 10;
+/// The registration diverged or its linear system was singular.
+pub const MF_ERROR_NOT_CONVERGED: mf_status = 11;
+
+/// A registration template: mesh, landmark vertices, regions (neck, back of
+/// the head, mouth and eye loops, found automatically) and optionally a
+/// shape prior on its topology. Read-only after creation: one template may
+/// serve registrations on several threads at once.
+#[allow(non_camel_case_types)]
+pub struct mf_template {
+    template: Template,
+    prior: Option<ShapePrior>,
+}
+
+/// A registration result.
+#[allow(non_camel_case_types)]
+pub struct mf_registration {
+    result: Registration,
+}
+
+/// Progress callback: `fraction` in [0, 1]; return non-zero to cancel. Called
+/// on the registering thread.
+#[allow(non_camel_case_types)]
+pub type mf_progress_fn = Option<unsafe extern "C" fn(user_data: *mut c_void, fraction: f64) -> i32>;
+
+/// Registration options; initialise with `mf_registration_options_default`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+#[allow(non_camel_case_types)]
+pub struct mf_registration_options {
+    pub struct_size: u32,
+    /// Non-zero: start from the template's shape prior fitted to the scan (when it has one).
+    pub use_prior: i32,
+    /// Stiffness of the first and last stage; `stages` values geometrically in between.
+    pub stiffness_first: f64,
+    pub stiffness_last: f64,
+    pub stages: u32,
+    pub iterations_per_stage: u32,
+    /// Non-zero to enable each of the paper's constraints.
+    pub neck_plane: i32,
+    pub back_shell: i32,
+    pub mouth_curve: i32,
+    /// Optional progress callback and its user data.
+    pub progress: mf_progress_fn,
+    pub user_data: *mut c_void,
+}
+
+/// Quality and cost of a registration. Set `struct_size`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+#[allow(non_camel_case_types)]
+pub struct mf_registration_metrics {
+    pub struct_size: u32,
+    /// Inter-ocular distance used for the percentages (scan units).
+    pub iod: f64,
+    pub feature_point_error: f64,
+    pub feature_point_error_percent_iod: f64,
+    pub point_to_surface_mean: f64,
+    pub point_to_surface_median: f64,
+    pub point_to_surface_percent_iod: f64,
+    /// Vertices with a valid correspondence at the end (`v_corresp`).
+    pub corresponded: usize,
+    pub scan_vertices_removed: usize,
+    pub iterations: usize,
+    pub seconds_total: f64,
+    pub seconds_correspondences: f64,
+    pub seconds_factorisation: f64,
+    pub seconds_solves: f64,
+}
+
+impl From<RegisterError> for FfiError {
+    fn from(e: RegisterError) -> Self {
+        use super::status::{MF_ERROR_DEGENERATE, MF_ERROR_INVALID_ARGUMENT};
+        let status = match &e {
+            RegisterError::Scan(m) | RegisterError::Template(m) => FfiError::from(m.clone()).status,
+            RegisterError::Landmarks(_) => MF_ERROR_DEGENERATE,
+            RegisterError::LandmarkCount { .. } | RegisterError::Invalid(_) => MF_ERROR_INVALID_ARGUMENT,
+            RegisterError::Solve(_) | RegisterError::Diverged { .. } => MF_ERROR_NOT_CONVERGED,
+            RegisterError::NoOverlap => MF_ERROR_NO_OVERLAP,
+            RegisterError::Cancelled => MF_ERROR_CANCELLED,
+        };
+        FfiError::new(status, e.to_string())
+    }
+}
+
+impl From<crate::register::TemplateError> for FfiError {
+    fn from(e: crate::register::TemplateError) -> Self {
+        FfiError::new(super::status::MF_ERROR_INVALID_MESH, e.to_string())
+    }
+}
+
+fn new_template(out: *mut *mut mf_template, t: mf_template) -> Result<(), FfiError> {
+    let out = out_ptr(out, "out")?;
+    unsafe { *out = Box::into_raw(Box::new(t)) };
+    Ok(())
+}
+
+/// The built-in template: the ICT neutral face (centimetres, 9,409
+/// vertices), its iBUG-68 landmark vertices, and the ICT shape prior.
+///
+/// # Safety
+/// `out` writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_template_create_default(out: *mut *mut mf_template) -> mf_status {
+    boundary(|| {
+        out_ptr(out, "out")?;
+        let template = Template::default_ict()?;
+        let prior = ShapePrior::default_ict()?;
+        new_template(
+            out,
+            mf_template {
+                template,
+                prior: Some(prior),
+            },
+        )
+    })
+}
+
+/// A template from a mesh (copied) and its landmark vertices (`count`
+/// indices in iBUG-68 order, `UINT32_MAX` where the template has none), with
+/// no shape prior.
+///
+/// # Safety
+/// `mesh` valid; `landmark_vertices` holds `count` entries.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_template_create(
+    mesh: *const mf_mesh,
+    landmark_vertices: *const u32,
+    count: usize,
+    out: *mut *mut mf_template,
+) -> mf_status {
+    boundary(|| {
+        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        out_ptr(out, "out")?;
+        if count > 0 && landmark_vertices.is_null() {
+            return Err(FfiError::null("landmark_vertices"));
+        }
+        let l = if count == 0 {
+            Vec::new()
+        } else {
+            unsafe { std::slice::from_raw_parts(landmark_vertices, count) }.to_vec()
+        };
+        new_template(
+            out,
+            mf_template {
+                template: Template::new(m.clone(), l)?,
+                prior: None,
+            },
+        )
+    })
+}
+
+/// Frees a template (NULL accepted).
+///
+/// # Safety
+/// `template` NULL or a live handle.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_template_destroy(template: *mut mf_template) {
+    if !template.is_null() {
+        let _ = std::panic::catch_unwind(|| drop(unsafe { Box::from_raw(template) }));
+    }
+}
+
+/// A copy of the template's mesh, and its landmark count (either output may be NULL).
+///
+/// # Safety
+/// `template` valid; outputs NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_template_mesh(
+    template: *const mf_template,
+    mesh: *mut *mut mf_mesh,
+    landmarks: *mut usize,
+) -> mf_status {
+    boundary(|| {
+        let t = unsafe { reference(template, "template") }?;
+        if !mesh.is_null() {
+            unsafe {
+                *mesh = Box::into_raw(Box::new(mf_mesh {
+                    mesh: t.template.mesh.clone(),
+                }))
+            };
+        }
+        if !landmarks.is_null() {
+            unsafe { *landmarks = t.template.landmarks.len() };
+        }
+        Ok(())
+    })
+}
+
+/// Fills `options` with the defaults (the paper's constraints on, prior on,
+/// stiffness 100 to 1 in 5 stages of 3 iterations, no callback).
+///
+/// # Safety
+/// `options` writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_registration_options_default(options: *mut mf_registration_options) -> mf_status {
+    boundary(|| {
+        let o = out_ptr(options, "options")?;
+        let d = RegistrationOptions::default();
+        unsafe {
+            *o = mf_registration_options {
+                struct_size: std::mem::size_of::<mf_registration_options>() as u32,
+                use_prior: 1,
+                stiffness_first: d.stiffness[0],
+                stiffness_last: *d.stiffness.last().unwrap(),
+                stages: d.stiffness.len() as u32,
+                iterations_per_stage: d.iterations_per_stage as u32,
+                neck_plane: d.neck_plane as i32,
+                back_shell: d.back_shell as i32,
+                mouth_curve: d.mouth_curve as i32,
+                progress: None,
+                user_data: std::ptr::null_mut(),
+            }
+        };
+        Ok(())
+    })
+}
+
+/// Registers the template onto `scan` (its own frame and units) given the
+/// scan's landmarks in the template's landmark order (NaN for missing ones;
+/// at least 3, not collinear). `options` NULL means defaults. On success
+/// `*out` owns the result.
+///
+/// # Safety
+/// Handles valid; `scan_landmarks` as documented; `options` NULL or initialised.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_register(
+    template: *const mf_template,
+    scan: *const mf_mesh,
+    scan_landmarks: mf_points_view,
+    options: *const mf_registration_options,
+    out: *mut *mut mf_registration,
+) -> mf_status {
+    boundary(|| {
+        let t = unsafe { reference(template, "template") }?;
+        let s = &unsafe { reference(scan, "scan") }?.mesh;
+        let out = out_ptr(out, "out")?;
+        let lm = unsafe { read_points(&scan_landmarks, "scan_landmarks") }?;
+        let mut opts = RegistrationOptions::default();
+        let mut use_prior = true;
+        let mut callback: mf_progress_fn = None;
+        let mut user_data = std::ptr::null_mut();
+        if !options.is_null() {
+            let o = unsafe { *options };
+            if (o.struct_size as usize) < std::mem::size_of::<mf_registration_options>() {
+                return Err(FfiError::invalid(
+                    "options.struct_size is not set; use mf_registration_options_default",
+                ));
+            }
+            let ok = |x: f64| x.is_finite() && x > 0.0;
+            if !ok(o.stiffness_first) || !ok(o.stiffness_last) || o.stages == 0 || o.stages > 100 {
+                return Err(FfiError::invalid(
+                    "stiffness values must be positive and stages in 1..=100",
+                ));
+            }
+            if o.iterations_per_stage == 0 || o.iterations_per_stage > 100 {
+                return Err(FfiError::invalid("iterations_per_stage must be in 1..=100"));
+            }
+            let k = o.stages as usize;
+            opts.stiffness = (0..k)
+                .map(|i| {
+                    let s = if k > 1 { i as f64 / (k - 1) as f64 } else { 1.0 };
+                    o.stiffness_first * (o.stiffness_last / o.stiffness_first).powf(s)
+                })
+                .collect();
+            opts.iterations_per_stage = o.iterations_per_stage as usize;
+            opts.neck_plane = o.neck_plane != 0;
+            opts.back_shell = o.back_shell != 0;
+            opts.mouth_curve = o.mouth_curve != 0;
+            use_prior = o.use_prior != 0;
+            callback = o.progress;
+            user_data = o.user_data;
+        }
+        let mut progress = |fraction: f64| match callback {
+            // SAFETY: the caller supplied the callback and its data.
+            Some(f) => unsafe { f(user_data, fraction) == 0 },
+            None => true,
+        };
+        let prior = if use_prior { t.prior.as_ref() } else { None };
+        let result = register_with_progress(&t.template, prior, s, &lm, &opts, &mut progress)?;
+        unsafe { *out = Box::into_raw(Box::new(mf_registration { result })) };
+        Ok(())
+    })
+}
+
+/// Frees a registration result (NULL accepted).
+///
+/// # Safety
+/// `registration` NULL or a live handle.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_registration_destroy(registration: *mut mf_registration) {
+    if !registration.is_null() {
+        let _ = std::panic::catch_unwind(|| drop(unsafe { Box::from_raw(registration) }));
+    }
+}
+
+/// The registered mesh (template topology, scan frame and units) as a new mesh handle.
+///
+/// # Safety
+/// `registration` valid; `out` writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_registration_mesh(
+    registration: *const mf_registration,
+    out: *mut *mut mf_mesh,
+) -> mf_status {
+    boundary(|| {
+        let r = unsafe { reference(registration, "registration") }?;
+        let out = out_ptr(out, "out")?;
+        unsafe {
+            *out = Box::into_raw(Box::new(mf_mesh {
+                mesh: r.result.mesh.clone(),
+            }))
+        };
+        Ok(())
+    })
+}
+
+/// Per template vertex: `flags[i]` = 1 when vertex `i` has a valid
+/// correspondence at the end (`v_corresp`), and `distances[i]` its distance
+/// to the scan surface (scan units). Either array may be NULL; each holds
+/// `count` = template vertex count entries.
+///
+/// # Safety
+/// `registration` valid; arrays NULL or writable for `count` entries.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_registration_vertices(
+    registration: *const mf_registration,
+    flags: *mut u8,
+    distances: *mut f64,
+    count: usize,
+) -> mf_status {
+    boundary(|| {
+        let r = &unsafe { reference(registration, "registration") }?.result;
+        let n = r.corresponded.len();
+        if count < n {
+            return Err(FfiError::new(
+                MF_ERROR_BUFFER_TOO_SMALL,
+                format!("count is {count}, the template has {n} vertices"),
+            ));
+        }
+        for i in 0..n {
+            unsafe {
+                if !flags.is_null() {
+                    *flags.add(i) = r.corresponded[i] as u8;
+                }
+                if !distances.is_null() {
+                    *distances.add(i) = r.distances[i];
+                }
+            }
+        }
+        Ok(())
+    })
+}
+
+/// The quality metrics and timings of a registration.
+///
+/// # Safety
+/// `registration` valid; `out` writable with `struct_size` set.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_registration_get_metrics(
+    registration: *const mf_registration,
+    out: *mut mf_registration_metrics,
+) -> mf_status {
+    boundary(|| {
+        let r = &unsafe { reference(registration, "registration") }?.result;
+        let out = out_ptr(out, "out")?;
+        let size = unsafe { (*out).struct_size };
+        if (size as usize) < std::mem::size_of::<mf_registration_metrics>() {
+            return Err(FfiError::invalid(
+                "out.struct_size is not sizeof(mf_registration_metrics)",
+            ));
+        }
+        let m = &r.metrics;
+        unsafe {
+            *out = mf_registration_metrics {
+                struct_size: size,
+                iod: m.iod,
+                feature_point_error: m.feature_point_error,
+                feature_point_error_percent_iod: m.feature_point_error_percent_iod,
+                point_to_surface_mean: m.point_to_surface_mean,
+                point_to_surface_median: m.point_to_surface_median,
+                point_to_surface_percent_iod: m.point_to_surface_percent_iod,
+                corresponded: m.corresponded,
+                scan_vertices_removed: r.scan_vertices_removed,
+                iterations: r.log.len(),
+                seconds_total: r.timings.total,
+                seconds_correspondences: r.timings.correspondences,
+                seconds_factorisation: r.timings.factorisation,
+                seconds_solves: r.timings.solves,
+            }
+        };
+        Ok(())
+    })
+}
