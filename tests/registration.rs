@@ -157,3 +157,41 @@ fn simulated_suite_accuracy() {
     // Measured 1.38 mm when this was written; the goal is under 1.0 mm.
     assert!(total / n < 1.6, "mean visible error {:.3} mm", total / n);
 }
+
+/// The template registered onto the real scans with their landmarks: the
+/// paper's two metrics, in % of the inter-ocular distance.
+#[test]
+fn real_scans_register_with_small_surface_error() {
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let cases = [
+        ("scans/james/james.obj", "scans/james/james_landmarks_ibug68.txt"),
+        (
+            "scans/flame-demo/scan.ply",
+            "scans/flame-demo/scan_landmarks_ibug51.txt",
+        ),
+    ];
+    for (scan_path, lm_path) in cases {
+        let mut scan = morphface::io::read_mesh(common::data_dir().join(scan_path)).unwrap();
+        morphface::mesh::repair::repair(&mut scan, &Default::default()).unwrap();
+        let lm = morphface::io::landmarks::read_landmarks(common::data_dir().join(lm_path))
+            .unwrap()
+            .points;
+        // 51 points are iBUG 17-67.
+        let mut full = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); 68 - lm.len()];
+        full.extend(lm);
+        let r = register_with_prior(&template, Some(&prior), &scan, &full, &RegistrationOptions::default()).unwrap();
+        let m = &r.metrics;
+        println!(
+            "{scan_path}: feature-point error {:.2} % IOD, point-to-surface mean {:.2} % IOD (median {:.4} scan units), {} corresponded, {:.2} s",
+            m.feature_point_error_percent_iod,
+            m.point_to_surface_percent_iod,
+            m.point_to_surface_median,
+            m.corresponded,
+            r.timings.total
+        );
+        assert!(m.point_to_surface_percent_iod < 1.5, "{scan_path}");
+        assert!(m.feature_point_error_percent_iod < 10.0, "{scan_path}");
+        assert!(m.corresponded > template.mesh.vertex_count() / 2, "{scan_path}");
+    }
+}
