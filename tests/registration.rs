@@ -4,7 +4,7 @@ mod common;
 
 use morphface::model::ict::{Expression, IctModel};
 use morphface::model::prior::ShapePrior;
-use morphface::register::{RegistrationOptions, Template, register_with_prior};
+use morphface::register::{Method, RegistrationOptions, Template, register_with_prior};
 use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
 use nalgebra::Point3;
 
@@ -99,6 +99,22 @@ fn suite() -> Vec<Case> {
 
 #[test]
 fn simulated_suite_accuracy() {
+    run_suite(RegistrationOptions::default(), 1.6);
+}
+
+/// Amberg's NICP on the same suite, from the same prior start.
+#[test]
+fn simulated_suite_accuracy_nicp() {
+    run_suite(
+        RegistrationOptions {
+            method: Method::Nicp,
+            ..Default::default()
+        },
+        2.0,
+    );
+}
+
+fn run_suite(options: RegistrationOptions, limit_mm: f64) {
     let model = IctModel::load(common::ict_npz()).unwrap();
     let template = Template::default_ict().unwrap();
     let prior = ShapePrior::default_ict().unwrap();
@@ -154,8 +170,13 @@ fn simulated_suite_accuracy() {
     }
     let n = suite().len() as f64;
     println!("suite mean {:.3} mm, worst case {:.3} mm", total / n, worst);
-    // Measured 1.38 mm when this was written; the goal is under 1.0 mm.
-    assert!(total / n < 1.6, "mean visible error {:.3} mm", total / n);
+    // Measured 1.37 mm (Laplacian) when this was written; the goal is under 1.0 mm.
+    assert!(
+        total / n < limit_mm,
+        "{:?}: mean visible error {:.3} mm",
+        options.method,
+        total / n
+    );
 }
 
 /// The template registered onto the real scans with their landmarks: the

@@ -138,6 +138,9 @@ enum Command {
         /// Do not use the shape prior (plain template start).
         #[arg(long)]
         no_prior: bool,
+        /// laplacian (the paper's, default) or nicp (Amberg's optimal-step NICP).
+        #[arg(long, default_value = "laplacian")]
+        method: String,
     },
     /// Converts between mesh formats (by extension). The input may also be an
     /// ICT-style .npz archive, whose neutral face is read.
@@ -184,6 +187,7 @@ fn main() -> ExitCode {
             report,
             corresponded,
             no_prior,
+            method,
         } => register(
             &scan,
             &scan_landmarks,
@@ -193,6 +197,7 @@ fn main() -> ExitCode {
             report.as_deref(),
             corresponded.as_deref(),
             no_prior,
+            &method,
         ),
         Command::MakePrior {
             model,
@@ -622,9 +627,15 @@ fn register(
     report: Option<&Path>,
     corresponded: Option<&Path>,
     no_prior: bool,
+    method: &str,
 ) -> Result<()> {
     use morphface::model::prior::ShapePrior;
-    use morphface::register::{RegistrationOptions, Template, register_with_prior};
+    use morphface::register::{Method, RegistrationOptions, Template, register_with_prior};
+    let method = match method {
+        "laplacian" => Method::Laplacian,
+        "nicp" => Method::Nicp,
+        m => return Err(format!("unknown method '{m}' (laplacian, nicp)")),
+    };
     let (template, prior) = match (template, template_landmarks) {
         (Some(m), Some(l)) => (Template::from_files(m, l).map_err(|e| format!("template: {e}"))?, None),
         _ => {
@@ -655,14 +666,12 @@ fn register(
             template.landmarks.len()
         ));
     }
-    let r = register_with_prior(
-        &template,
-        prior.as_ref(),
-        &scan,
-        &points,
-        &RegistrationOptions::default(),
-    )
-    .map_err(|e| format!("registration failed: {e}"))?;
+    let options = RegistrationOptions {
+        method,
+        ..Default::default()
+    };
+    let r = register_with_prior(&template, prior.as_ref(), &scan, &points, &options)
+        .map_err(|e| format!("registration failed: {e}"))?;
     io::write_mesh(out, &r.mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
     if let Some(path) = corresponded {
         let text: String = r

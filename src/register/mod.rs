@@ -21,6 +21,7 @@
 //!    template where the scan has no data, and the inner-lip boundary
 //!    matched to the scan's mouth curve.
 
+pub mod nicp;
 pub mod template;
 
 pub use template::{Regions, Template, TemplateError};
@@ -44,6 +45,9 @@ use std::time::Instant;
 pub enum Method {
     /// The paper's: smoothness of the deformation gradients with auxiliary normals.
     Laplacian,
+    /// Amberg, Romdhani and Vetter's optimal-step NICP: one affine map per
+    /// vertex, stiffness on the maps' differences along edges.
+    Nicp,
 }
 
 /// Registration settings. The defaults suit face scans of any unit.
@@ -402,6 +406,8 @@ pub fn register_with_progress(
     // 4. Gauss-Newton over the stiffness schedule.
     let mut v = aligned.positions.clone();
     let mut solver: Option<SpdSolver> = None;
+    let mut nicp = nicp::Nicp::new(&aligned, edge);
+    let mut nicp_x = nicp::Nicp::identity(n);
     let mut log = Vec::new();
     let stages = options.stiffness.len();
     let mut current = aligned.clone();
@@ -471,44 +477,56 @@ pub fn register_with_progress(
                     }
                 }
             }
-            // ñ: the current triangles' normal columns.
-            let cols: Vec<Vector3<f64>> = (0..f)
-                .map(|t| normal_column(&current.triangle_points(t), NormalColumn::SqrtDoubleArea))
-                .collect();
-            // A = α ē² DᵀD + diag([w + ε; β]); ε keeps A definite where nothing pins a vertex.
-            let eps = 1e-6 * alpha;
-            let mut diag = TriMat::new((n + f, n + f));
-            for i in 0..n {
-                diag.add_triplet(i, i, w[i] + eps);
-            }
-            for t in 0..f {
-                diag.add_triplet(n + t, n + t, options.normal_weight);
-            }
-            let diag: CsMat<f64> = diag.to_csr();
-            // The pattern (DᵀD plus a diagonal that is never zero) is fixed: one symbolic analysis.
-            let a_mat = &dtd.map(|x| x * alpha * edge * edge) + &diag;
-            let t = Instant::now();
-            match solver.as_mut() {
-                None => solver = Some(SpdSolver::new(&a_mat)?),
-                Some(s) => s.refactorise(&a_mat)?,
-            }
-            timings.factorisation += t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            let mut rhs = vec![0.0; 3 * (n + f)];
-            for c in 0..3 {
-                let col = &mut rhs[c * (n + f)..(c + 1) * (n + f)];
-                for i in 0..n {
-                    col[i] = target[i][c] + eps * v[i][c];
+            let new_v = match options.method {
+                Method::Laplacian => {
+                    // ñ: the current triangles' normal columns.
+                    let cols: Vec<Vector3<f64>> = (0..f)
+                        .map(|t| normal_column(&current.triangle_points(t), NormalColumn::SqrtDoubleArea))
+                        .collect();
+                    // A = α ē² DᵀD + diag([w + ε; β]); ε keeps A definite where nothing pins a vertex.
+                    let eps = 1e-6 * alpha;
+                    let mut diag = TriMat::new((n + f, n + f));
+                    for i in 0..n {
+                        diag.add_triplet(i, i, w[i] + eps);
+                    }
+                    for t in 0..f {
+                        diag.add_triplet(n + t, n + t, options.normal_weight);
+                    }
+                    let diag: CsMat<f64> = diag.to_csr();
+                    // The pattern (DᵀD plus a diagonal that is never zero) is fixed: one symbolic analysis.
+                    let a_mat = &dtd.map(|x| x * alpha * edge * edge) + &diag;
+                    let t = Instant::now();
+                    match solver.as_mut() {
+                        None => solver = Some(SpdSolver::new(&a_mat)?),
+                        Some(s) => s.refactorise(&a_mat)?,
+                    }
+                    timings.factorisation += t.elapsed().as_secs_f64();
+                    let t = Instant::now();
+                    let mut rhs = vec![0.0; 3 * (n + f)];
+                    for c in 0..3 {
+                        let col = &mut rhs[c * (n + f)..(c + 1) * (n + f)];
+                        for i in 0..n {
+                            col[i] = target[i][c] + eps * v[i][c];
+                        }
+                        for t in 0..f {
+                            col[n + t] = options.normal_weight * cols[t][c];
+                        }
+                    }
+                    solver.as_ref().expect("factorised").solve_in_place(&mut rhs, 3);
+                    timings.solves += t.elapsed().as_secs_f64();
+                    (0..n)
+                        .map(|i| Point3::new(rhs[i], rhs[(n + f) + i], rhs[2 * (n + f) + i]))
+                        .collect::<Vec<_>>()
                 }
-                for t in 0..f {
-                    col[n + t] = options.normal_weight * cols[t][c];
+                Method::Nicp => {
+                    let t = Instant::now();
+                    let new_v = nicp.step(alpha * edge * edge, &w, &target, &mut nicp_x)?;
+                    timings.factorisation += t.elapsed().as_secs_f64();
+                    new_v
                 }
-            }
-            solver.as_ref().expect("factorised").solve_in_place(&mut rhs, 3);
-            timings.solves += t.elapsed().as_secs_f64();
+            };
             let mut max_move: f64 = 0.0;
-            for i in 0..n {
-                let p = Point3::new(rhs[i], rhs[(n + f) + i], rhs[2 * (n + f) + i]);
+            for (i, &p) in new_v.iter().enumerate() {
                 if !p.iter().all(|x| x.is_finite()) {
                     return Err(RegisterError::Diverged { stage });
                 }
