@@ -123,14 +123,7 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64) {
     let mut worst: f64 = 0.0;
     for case in suite() {
         let s = simulate(&model, &case.spec);
-        let r = register_with_prior(
-            &template,
-            use_prior.then_some(&prior),
-            &s.scan,
-            &s.landmarks,
-            &RegistrationOptions::default(),
-        )
-        .unwrap();
+        let r = register_with_prior(&template, use_prior.then_some(&prior), &s.scan, &s.landmarks, &options).unwrap();
         let per_mm = case.spec.unit.per_mm();
         let errs: Vec<f64> = (0..s.truth.len())
             .filter(|&i| s.visible[i])

@@ -40,6 +40,11 @@ use serde::Serialize;
 use sprs::{CsMat, TriMat};
 use std::time::Instant;
 
+/// NICP's stiffness relative to the Laplacian method's for the same schedule:
+/// its 12 unknowns per vertex need a stiffer map field (measured on the
+/// simulated suite).
+const NICP_STIFFNESS_SCALE: f64 = 1000.0;
+
 /// The fitting method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Method {
@@ -520,7 +525,7 @@ pub fn register_with_progress(
                 }
                 Method::Nicp => {
                     let t = Instant::now();
-                    let new_v = nicp.step(alpha * edge * edge, &w, &target, &mut nicp_x)?;
+                    let new_v = nicp.step(NICP_STIFFNESS_SCALE * alpha * edge * edge, &w, &target, &mut nicp_x)?;
                     timings.factorisation += t.elapsed().as_secs_f64();
                     new_v
                 }
