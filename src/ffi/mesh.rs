@@ -460,27 +460,15 @@ pub unsafe extern "C" fn mf_mesh_face_normals(mesh: *const mf_mesh, out: mf_poin
     })
 }
 
-/// Writes `values` (exactly `count` of them) to a caller array.
+/// Writes `values` to a caller array that must hold exactly that many.
 fn write_doubles(out: *mut f64, count: usize, values: &[f64], what: &str) -> Result<(), FfiError> {
-    if count < values.len() {
-        return Err(FfiError::new(
-            MF_ERROR_BUFFER_TOO_SMALL,
-            format!("{what}: room for {count} values, {} needed", values.len()),
-        ));
-    }
-    if count != values.len() {
+    if count > values.len() {
         return Err(FfiError::invalid(format!(
             "{what}: count is {count}, {} values are written",
             values.len()
         )));
     }
-    if values.is_empty() {
-        return Ok(());
-    }
-    let out = out_ptr(out, what)?;
-    // SAFETY: the caller guarantees `count` writable doubles.
-    unsafe { std::ptr::copy_nonoverlapping(values.as_ptr(), out, values.len()) };
-    Ok(())
+    copy_out(out, count, values, what)
 }
 
 /// Triangle areas (squared mesh units) into `out[count]`, `count` = triangle count.
