@@ -156,6 +156,8 @@ pub struct PriorFitOptions {
     pub landmark_weight: [f64; 2],
     /// Distance limit, in mean template edges, at the first and the last iteration.
     pub distance_limit: [f64; 2],
+    /// Scale of the Geman-McClure weights of the closest points, in mean template edges.
+    pub robust_scale: f64,
 }
 
 impl Default for PriorFitOptions {
@@ -167,6 +169,7 @@ impl Default for PriorFitOptions {
             expression_sigma: 0.5,
             landmark_weight: [10.0, 0.2],
             distance_limit: [10.0, 3.0],
+            robust_scale: 1.0,
         }
     }
 }
@@ -264,6 +267,10 @@ pub fn fit_prior(
         let qn: Vec<_> = sample.iter().map(|&v| normals[v]).collect();
         let mut r = rules.clone();
         r.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
+        // Occluders and hair sit millimetres off the skin: robust weights keep them from dragging the fit.
+        r.robust = Some(crate::spatial::correspondence::RobustWeight::GemanMcClure {
+            scale: options.robust_scale * edge,
+        });
         let (corr, _) = correspondence::find(&q, &qn, &Target::Surface(scan), &r, edge, None);
         // Rows: accepted closest points as point-to-plane residuals along the
         // scan normal (tangential sliding costs nothing, which removes the bias
