@@ -114,7 +114,7 @@ impl Template {
     /// each eye's landmarks are the eye holes, and the longest remaining loop
     /// is the outer rim, whose part below the chin is the neck boundary. The
     /// back region is what lies behind the ears (the jaw-line ends 0 and 16)
-    /// and above the ear lobes, relative to the face's forward direction. Regions stay empty where the
+    /// and above the ears (the scalp), relative to the face's forward direction. Regions stay empty where the
     /// template lacks the landmarks to decide.
     pub fn detect_regions(&self) -> Regions {
         let p = &self.mesh.positions;
@@ -171,11 +171,12 @@ impl Template {
                 .collect();
         }
         if let Some((ears, _)) = ears {
-            // Behind the ears and above the ear lobes (the neck is not the back of the head).
+            // The scalp behind and above the ears: not the auricles (the scanner sees them
+            // and they need their correspondences), not the neck.
             regions.back = (0..p.len() as u32)
                 .filter(|&v| {
                     let q = p[v as usize];
-                    (q - ears).dot(&forward) < -0.25 * iod && (q - ears).dot(&vertical) > -0.6 * iod
+                    (q - ears).dot(&forward) < -0.25 * iod && (q - ears).dot(&vertical) > 0.8 * iod
                 })
                 .collect();
         }
@@ -195,7 +196,7 @@ mod tests {
         assert_eq!(r.mouth_loop.len(), 74);
         assert_eq!(r.eye_loops.iter().map(Vec::len).collect::<Vec<_>>(), vec![42, 42]);
         assert!(r.neck_boundary.len() > 20, "{}", r.neck_boundary.len());
-        assert!(r.back.len() > 300, "{}", r.back.len());
+        assert!(r.back.len() > 30, "{}", r.back.len());
         // The neck is below the chin, the back behind the ears.
         let p = &t.mesh.positions;
         let chin = p[t.landmarks[8] as usize];
@@ -208,6 +209,6 @@ mod tests {
         let nose_z = p[t.landmarks[30] as usize].z;
         assert!(r.back.iter().all(|&v| p[v as usize].z < nose_z - iod));
         assert!(t.landmarks.iter().all(|l| !r.back.contains(l)));
-        assert!(mean_z < ear_z - 0.4 * iod, "{mean_z} vs ears {ear_z}");
+        assert!(mean_z < ear_z, "{mean_z} vs ears {ear_z}");
     }
 }
