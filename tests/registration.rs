@@ -163,7 +163,7 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64) {
     }
     let n = suite().len() as f64;
     println!("suite mean {:.3} mm, worst case {:.3} mm", total / n, worst);
-    // Measured 1.37 mm (Laplacian) when this was written; the goal is under 1.0 mm.
+    // Measured 1.25 mm (Laplacian) and 1.37 mm (NICP) when this was written; the goal is under 1.0 mm.
     assert!(
         total / n < limit_mm,
         "{:?}: mean visible error {:.3} mm",
