@@ -35,6 +35,33 @@ TEST(Register, CApiGivesTheSameMeshAsTheRustPath) {
     double worst = 0;
     for (std::size_t i = 0; i < ours.size(); ++i) worst = std::max(worst, support::max_abs_diff(ours[i], rust[i]));
     EXPECT_EQ(worst, 0.0) << "deterministic: the same mesh to the bit";
+
+    // Per-vertex outputs: v_corresp flags and distances, sized by the template.
+    std::vector<std::uint8_t> flags(ours.size());
+    std::vector<double> dist(ours.size());
+    mf_registration* raw = nullptr;
+    ASSERT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(lm), nullptr, &raw), MF_OK);
+    EXPECT_EQ(mf_registration_vertices(raw, flags.data(), dist.data(), flags.size() - 1), MF_ERROR_BUFFER_TOO_SMALL);
+    ASSERT_EQ(mf_registration_vertices(raw, flags.data(), dist.data(), flags.size()), MF_OK);
+    std::size_t count = 0;
+    for (std::size_t i = 0; i < flags.size(); ++i) {
+        count += flags[i];
+        ASSERT_TRUE(dist[i] >= 0.0);
+    }
+    EXPECT_EQ(count, m.corresponded);
+    EXPECT_EQ(mf_registration_vertices(raw, nullptr, nullptr, flags.size()), MF_OK) << "both outputs optional";
+    mf_registration_metrics small{};
+    small.struct_size = 4;
+    EXPECT_EQ(mf_registration_get_metrics(raw, &small), MF_ERROR_INVALID_ARGUMENT);
+    mf_mesh* tm = nullptr;
+    std::size_t nl = 0;
+    ASSERT_EQ(mf_template_mesh(templ.get(), &tm, &nl), MF_OK);
+    EXPECT_EQ(nl, 68u);
+    std::size_t tv = 0;
+    ASSERT_EQ(mf_mesh_counts(tm, &tv, nullptr), MF_OK);
+    EXPECT_EQ(tv, ours.size());
+    mf_mesh_destroy(tm);
+    mf_registration_destroy(raw);
 }
 
 extern "C" int cancel_after(void* user, double fraction) {
@@ -91,6 +118,11 @@ TEST(Register, BadInput) {
     mf_registration_destroy(nullptr);
     mf_registration_metrics m{};
     EXPECT_EQ(mf_registration_get_metrics(nullptr, &m), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_registration_vertices(nullptr, nullptr, nullptr, 0), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_registration_mesh(nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_template_mesh(nullptr, nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_registration_options_default(nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_template_create_default(nullptr), MF_ERROR_NULL_ARGUMENT);
 }
 
 }  // namespace
