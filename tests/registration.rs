@@ -99,22 +99,24 @@ fn suite() -> Vec<Case> {
 
 #[test]
 fn simulated_suite_accuracy() {
-    run_suite(RegistrationOptions::default(), 1.6);
+    run_suite(RegistrationOptions::default(), 1.5, 0.001);
 }
 
 /// Amberg's NICP on the same suite, from the same prior start.
 #[test]
 fn simulated_suite_accuracy_nicp() {
+    // Per-vertex affine maps fold more easily than deformation gradients do.
     run_suite(
         RegistrationOptions {
             method: Method::Nicp,
             ..Default::default()
         },
         2.0,
+        0.01,
     );
 }
 
-fn run_suite(options: RegistrationOptions, limit_mm: f64) {
+fn run_suite(options: RegistrationOptions, limit_mm: f64, max_flipped_fraction: f64) {
     let model = IctModel::load(common::ict_npz()).unwrap();
     let template = Template::default_ict().unwrap();
     let prior = ShapePrior::default_ict().unwrap();
@@ -137,7 +139,7 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64) {
             .sum::<f64>()
             / errs.len() as f64;
         println!(
-            "{:<22} scan {:>6} v | visible error {:.3} mm ({:.2} % IOD), landmark-only similarity {:.2} mm | p2s median {:.3} mm | {} corresponded | {:.2} s (prior {:.2}, corr {:.2}, fact {:.2}, solve {:.2})",
+            "{:<22} scan {:>6} v | visible error {:.3} mm ({:.2} % IOD), landmark-only similarity {:.2} mm | p2s median {:.3} mm | {} corresponded | {:.2} s (prior {:.2}, corr {:.2}, fact {:.2}, solve {:.2}) | {} flipped",
             case.name,
             s.scan.vertex_count(),
             mean,
@@ -149,7 +151,8 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64) {
             r.timings.prior,
             r.timings.correspondences,
             r.timings.factorisation,
-            r.timings.solves
+            r.timings.solves,
+            r.metrics.flipped_triangles
         );
         total += mean;
         worst = worst.max(mean);
@@ -160,10 +163,17 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64) {
         );
         assert!(mean < 3.5, "{}: {mean:.3} mm", case.name);
         assert!(r.mesh.positions.iter().all(|p| p.iter().all(|x| x.is_finite())));
+        // No fold-overs beyond a handful of slivers.
+        assert!(
+            (r.metrics.flipped_triangles as f64) < max_flipped_fraction * r.mesh.triangle_count() as f64,
+            "{}: {} flipped triangles",
+            case.name,
+            r.metrics.flipped_triangles
+        );
     }
     let n = suite().len() as f64;
     println!("suite mean {:.3} mm, worst case {:.3} mm", total / n, worst);
-    // Measured 1.25 mm (Laplacian) and 1.37 mm (NICP) when this was written; the goal is under 1.0 mm.
+    // Measured 1.22 mm (Laplacian) and 1.37 mm (NICP) when this was written; the goal is under 1.0 mm.
     assert!(
         total / n < limit_mm,
         "{:?}: mean visible error {:.3} mm",

@@ -77,6 +77,11 @@ pub struct RegistrationOptions {
     pub clean_distance_iod: Option<f64>,
     pub neck_plane: bool,
     pub back_shell: bool,
+    /// Match the template's mouth loop to the scan's inner-lip curve (from
+    /// landmarks 60-67; open mouths only). Off by default: on the simulated
+    /// suite it folded the lips of the ICT template, whose mouth hole lies
+    /// behind the lips' contact line, and cost accuracy (surprise: 42 flipped
+    /// triangles, 1.55 mm, against none and 1.52 mm without it).
     pub mouth_curve: bool,
     /// Weights of the three constraints.
     pub constraint_weight: f64,
@@ -96,7 +101,7 @@ impl Default for RegistrationOptions {
             clean_distance_iod: Some(0.35),
             neck_plane: true,
             back_shell: true,
-            mouth_curve: true,
+            mouth_curve: false,
             constraint_weight: 1.0,
         }
     }
@@ -162,6 +167,9 @@ pub struct Metrics {
     pub point_to_surface_median: f64,
     pub point_to_surface_percent_iod: f64,
     pub corresponded: usize,
+    /// Triangles whose normal turned by more than 90° from the start shape's
+    /// (the prior instance, or the aligned template): fold-overs.
+    pub flipped_triangles: usize,
 }
 
 /// The result: the template in correspondence with the scan.
@@ -395,7 +403,11 @@ pub fn register_with_progress(
     } else {
         None
     };
-    let mouth = if options.mouth_curve {
+    // The mouth-boundary constraint acts on open mouths: with the lips
+    // closed, the template's mouth hole lies behind the lips' contact line
+    // and pulling it onto that line folds the lips.
+    let mouth_open = scan_landmarks.len() > 66 && (scan_landmarks[62] - scan_landmarks[66]).norm() > 0.15 * iod;
+    let mouth = if options.mouth_curve && mouth_open {
         mouth_curve_from_landmarks(scan_landmarks)
     } else {
         None
@@ -587,6 +599,12 @@ pub fn register_with_progress(
             x.iter().sum::<f64>() / x.len() as f64
         }
     };
+    let start_normals = crate::mesh::geometry::face_normals(&TriMesh::new(rigid.clone(), current.triangles.clone()));
+    let flipped = crate::mesh::geometry::face_normals(&current)
+        .iter()
+        .zip(&start_normals)
+        .filter(|(a, b)| a.dot(b) < 0.0)
+        .count();
     let metrics = Metrics {
         iod,
         feature_point_error: mean(&fp),
@@ -595,6 +613,7 @@ pub fn register_with_progress(
         point_to_surface_median: ps.get(ps.len() / 2).copied().unwrap_or(f64::NAN),
         point_to_surface_percent_iod: 100.0 * mean(&ps) / iod,
         corresponded: ps.len(),
+        flipped_triangles: flipped,
     };
     timings.total = t_start.elapsed().as_secs_f64();
     Ok(Registration {
