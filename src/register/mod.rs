@@ -316,7 +316,9 @@ pub fn register_with_progress(
     let alignment = a.transform;
     let mut aligned = template.mesh.clone();
     aligned.positions.iter_mut().for_each(|p| *p = alignment.apply(p));
-    let rigid = aligned.positions.clone();
+    // The start shape: the aligned template, or the fitted prior instance below.
+    // The back-of-head shell and the neck plane hold to it; fold-overs are counted against it.
+    let start = aligned.positions.clone();
     let edge = mean_edge_length(&aligned, &Edges::new(&aligned));
     let lm_aligned = template.landmark_points(&aligned.positions);
     let iod = {
@@ -348,7 +350,7 @@ pub fn register_with_progress(
     tick(progress)?;
     // Optional: start from the prior's best instance instead of the rigid template.
     let t = Instant::now();
-    let mut rigid = rigid;
+    let mut start = start;
     if let Some(prior) = prior {
         if prior.mean.len() != aligned.vertex_count() {
             return Err(RegisterError::Invalid(format!(
@@ -371,7 +373,7 @@ pub fn register_with_progress(
             &PriorFitOptions::default(),
         );
         aligned.positions.clone_from(&fit.positions);
-        rigid = fit.positions;
+        start = fit.positions;
     }
     timings.prior = t.elapsed().as_secs_f64();
     tick(progress)?;
@@ -388,7 +390,7 @@ pub fn register_with_progress(
             .regions
             .neck_boundary
             .iter()
-            .map(|&v| rigid[v as usize])
+            .map(|&v| start[v as usize])
             .collect();
         let c: Vector3<f64> = pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / pts.len() as f64;
         let cov: nalgebra::Matrix3<f64> = pts.iter().map(|p| (p.coords - c) * (p.coords - c).transpose()).sum();
@@ -463,7 +465,7 @@ pub fn register_with_progress(
                 if c.status == Status::Accepted {
                     add(i, c.weight, &c.target, &mut w, &mut target);
                 } else if is_back[i] {
-                    add(i, options.constraint_weight, &rigid[i], &mut w, &mut target);
+                    add(i, options.constraint_weight, &start[i], &mut w, &mut target);
                 }
             }
             for (l, &vtx) in template.landmarks.iter().enumerate() {
@@ -599,7 +601,7 @@ pub fn register_with_progress(
             x.iter().sum::<f64>() / x.len() as f64
         }
     };
-    let start_normals = crate::mesh::geometry::face_normals(&TriMesh::new(rigid.clone(), current.triangles.clone()));
+    let start_normals = crate::mesh::geometry::face_normals(&TriMesh::new(start.clone(), current.triangles.clone()));
     let flipped = crate::mesh::geometry::face_normals(&current)
         .iter()
         .zip(&start_normals)

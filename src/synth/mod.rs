@@ -346,8 +346,7 @@ pub fn simulate(model: &IctModel, spec: &ScanSpec) -> SimulatedScan {
     let face_normals = vertex_normals(&face, NormalWeighting::Angle);
     for &yaw in &spec.views_deg {
         // The scanner looks along -z of its frame; a view at yaw φ sees the head turned by -φ.
-        let view = Rotation3::from_euler_angles(0.0, (-yaw).to_radians(), 0.0) * pose.inverse();
-        let to_camera = view;
+        let to_camera = Rotation3::from_euler_angles(0.0, (-yaw).to_radians(), 0.0) * pose.inverse();
         let img = DepthImage::rasterise(&surfaces, &to_camera, spec.resolution_mm);
         // Skin vertices this view sees.
         for (v, p) in face_pts.iter().enumerate() {
