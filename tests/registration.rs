@@ -9,16 +9,7 @@ use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
 use nalgebra::Point3;
 
 fn identity(seed: u64, k: usize) -> Vec<f64> {
-    (0..k)
-        .map(|i| {
-            let x = ((seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(i as u64 * 1442695040888963407))
-                >> 11) as f64
-                / (1u64 << 53) as f64;
-            (x - 0.5) * 2.0 * if i < 20 { 1.5 } else { 0.6 }
-        })
-        .collect()
+    morphface::synth::seeded_identity(seed, k, [1.5, 0.6])
 }
 
 struct Case {

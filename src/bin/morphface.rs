@@ -566,17 +566,7 @@ fn synth(
         v => return Err(format!("--views must be 1 or 2, got {v}")),
     };
     let model = IctModel::load(model_path).map_err(|e| e.to_string())?;
-    // A reproducible identity from the seed.
-    let identity: Vec<f64> = (0..model.identity.len())
-        .map(|k| {
-            let x = ((seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(k as u64 * 1442695040888963407))
-                >> 11) as f64
-                / (1u64 << 53) as f64;
-            (x - 0.5) * 2.0 * if k < 20 { 1.2 } else { 0.5 }
-        })
-        .collect();
+    let identity = morphface::synth::seeded_identity(seed, model.identity.len(), [1.2, 0.5]);
     let spec = ScanSpec {
         identity,
         expression,
