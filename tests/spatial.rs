@@ -157,3 +157,46 @@ fn closest_command_writes_points_distances_and_faces() {
     }
     assert_eq!(lines.last().unwrap(), "nan nan nan nan -1");
 }
+
+/// A search seeded with a nearby triangle (the previous iteration's answer)
+/// returns exactly what the unseeded search returns, on a real scan, with
+/// good, poor and out-of-range hints and with a distance limit.
+#[test]
+fn hinted_closest_points_equal_unhinted_ones() {
+    let scan = read_mesh(common::data_dir().join("scans/flame-demo/scan.ply")).unwrap();
+    let index = SurfaceIndex::new(&scan).unwrap();
+    let bbox_diag = {
+        let (lo, hi) = scan.positions.iter().fold(
+            (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.inf(&p.coords), hi.sup(&p.coords)),
+        );
+        (hi - lo).norm()
+    };
+    let t = scan.triangle_count() as u32;
+    let mut checked = 0;
+    for (k, p) in scan.positions.iter().enumerate().step_by(97) {
+        // Off the surface by up to 3% of the size, in a direction varying with k.
+        let off = Vector3::new(
+            (k as f64 * 0.37).sin(),
+            (k as f64 * 0.71).cos(),
+            (k as f64 * 0.13).sin(),
+        );
+        let q = p + off * 0.03 * bbox_diag;
+        for limit in [f64::INFINITY, 0.01 * bbox_diag] {
+            let plain = index.closest_point_within(&q, limit);
+            for hint in [plain.map_or(0, |h| h.triangle), (k as u32 * 7919) % t, u32::MAX] {
+                let hinted = index.closest_point_hinted(&q, limit, hint);
+                match (plain, hinted) {
+                    (None, None) => {}
+                    (Some(a), Some(b)) => {
+                        assert!((a.distance - b.distance).abs() <= 1e-12 * bbox_diag, "{a:?} vs {b:?}");
+                        assert!((a.point - b.point).norm() <= 1e-9 * bbox_diag);
+                    }
+                    other => panic!("hint {hint} changed the answer: {other:?}"),
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 1000);
+}

@@ -98,6 +98,9 @@ pub struct Correspondence {
     /// The scan's unit normal at the target (zero when unknown).
     pub normal: Vector3<f64>,
     pub distance: f64,
+    /// The scan triangle of `target` (`u32::MAX` for point clouds and when
+    /// there is no target): a hint for the next iteration's search.
+    pub triangle: u32,
     /// 1 (or the robust weight) when accepted, 0 otherwise.
     pub weight: f64,
     pub status: Status,
@@ -128,6 +131,24 @@ pub fn find(
     mean_edge: f64,
     template: Option<&SurfaceIndex>,
 ) -> (Vec<Correspondence>, CorrespondenceReport) {
+    find_hinted(source, source_normals, target, rules, mean_edge, template, None)
+}
+
+/// Like [`find`], with the previous iteration's correspondences as search
+/// hints (their `triangle`s; same order as `source`): the same answers,
+/// found faster when the source moved little.
+pub fn find_hinted(
+    source: &[Point3<f64>],
+    source_normals: &[Vector3<f64>],
+    target: &Target,
+    rules: &CorrespondenceRules,
+    mean_edge: f64,
+    template: Option<&SurfaceIndex>,
+    previous: Option<&[Correspondence]>,
+) -> (Vec<Correspondence>, CorrespondenceReport) {
+    if let Some(p) = previous {
+        assert_eq!(p.len(), source.len(), "one previous correspondence per source point");
+    }
     assert_eq!(source.len(), source_normals.len(), "one normal per source point");
     let limit = match rules.max_distance {
         Some(DistanceLimit::Absolute(d)) => d,
@@ -139,6 +160,7 @@ pub fn find(
         target: Point3::origin(),
         normal: Vector3::zeros(),
         distance: f64::INFINITY,
+        triangle: u32::MAX,
         weight: 0.0,
         status: Status::NoTarget,
     };
@@ -148,9 +170,19 @@ pub fn find(
             .with_min_len(128)
             .enumerate()
             .map(|(i, p)| {
-                let (point, normal, distance, on_boundary, oriented) = match target {
-                    Target::Surface(s) => match s.closest_point_within(p, limit) {
-                        Some(hit) => (hit.point, s.normal_at(&hit), hit.distance, s.is_on_boundary(&hit), true),
+                let (point, normal, distance, on_boundary, oriented, triangle) = match target {
+                    Target::Surface(s) => match previous.map(|c| c[i].triangle).filter(|&t| t != u32::MAX).map_or_else(
+                        || s.closest_point_within(p, limit),
+                        |t| s.closest_point_hinted(p, limit, t),
+                    ) {
+                        Some(hit) => (
+                            hit.point,
+                            s.normal_at(&hit),
+                            hit.distance,
+                            s.is_on_boundary(&hit),
+                            true,
+                            hit.triangle,
+                        ),
                         // The limit prunes the search: nothing within it is a distance rejection.
                         None if limit.is_finite() && p.iter().all(|x| x.is_finite()) => {
                             return Correspondence {
@@ -172,13 +204,21 @@ pub fn find(
                         if d > limit {
                             return none;
                         }
-                        (index.points()[j as usize], normals[j as usize], d, false, *oriented)
+                        (
+                            index.points()[j as usize],
+                            normals[j as usize],
+                            d,
+                            false,
+                            *oriented,
+                            u32::MAX,
+                        )
                     }
                 };
                 let mut c = Correspondence {
                     target: point,
                     normal,
                     distance,
+                    triangle,
                     weight: 0.0,
                     status: Status::Accepted,
                 };

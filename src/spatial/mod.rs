@@ -12,7 +12,7 @@ use crate::mesh::topology::Edges;
 use crate::mesh::{MeshError, TriMesh};
 use nalgebra::{Point3, Vector3};
 use parry3d_f64::math::Vector as PVec;
-use parry3d_f64::query::PointQueryWithLocation;
+use parry3d_f64::query::{PointQuery, PointQueryWithLocation};
 use parry3d_f64::shape::{TriMesh as ParryMesh, TrianglePointLocation};
 use rayon::prelude::*;
 
@@ -60,19 +60,34 @@ impl SurfaceIndex {
     /// at least one triangle); degenerate triangles are allowed.
     pub fn new(mesh: &TriMesh) -> Result<SurfaceIndex, MeshError> {
         mesh.validate()?;
-        let vertices: Vec<PVec> = mesh.positions.iter().map(to_parry).collect();
-        let shape = ParryMesh::new(vertices, mesh.triangles.clone())
-            .map_err(|e| MeshError::Invalid(format!("cannot index the mesh: {e:?}")))?;
-        let edges = Edges::new(mesh);
-        let mut boundary_vertex = vec![false; mesh.vertex_count()];
-        let mut boundary_edge = std::collections::HashSet::new();
-        for e in edges.boundary_edges() {
-            let [a, b] = edges.edges[e as usize];
-            boundary_vertex[a as usize] = true;
-            boundary_vertex[b as usize] = true;
-            boundary_edge.insert((a, b));
-        }
-        let normals = vertex_normals(mesh, NormalWeighting::Angle);
+        // The hierarchy (sequential inside parry) and the boundary and normal
+        // tables are independent: build them side by side.
+        let (shape, ((boundary_vertex, boundary_edge), normals)) = crate::parallel::install(|| {
+            rayon::join(
+                || {
+                    let vertices: Vec<PVec> = mesh.positions.iter().map(to_parry).collect();
+                    ParryMesh::new(vertices, mesh.triangles.clone())
+                },
+                || {
+                    rayon::join(
+                        || {
+                            let edges = Edges::new(mesh);
+                            let mut boundary_vertex = vec![false; mesh.vertex_count()];
+                            let mut boundary_edge = std::collections::HashSet::new();
+                            for e in edges.boundary_edges() {
+                                let [a, b] = edges.edges[e as usize];
+                                boundary_vertex[a as usize] = true;
+                                boundary_vertex[b as usize] = true;
+                                boundary_edge.insert((a, b));
+                            }
+                            (boundary_vertex, boundary_edge)
+                        },
+                        || vertex_normals(mesh, NormalWeighting::Angle),
+                    )
+                },
+            )
+        });
+        let shape = shape.map_err(|e| MeshError::Invalid(format!("cannot index the mesh: {e:?}")))?;
         let plain = TriMesh::new(mesh.positions.clone(), mesh.triangles.clone());
         Ok(SurfaceIndex {
             shape,
@@ -129,6 +144,28 @@ impl SurfaceIndex {
             barycentric,
             feature,
         })
+    }
+
+    /// Like [`closest_point_within`](Self::closest_point_within), seeded
+    /// with a triangle that is probably close (the previous iteration's
+    /// answer): its distance bounds the search, which prunes most of the
+    /// hierarchy. The answer is the same as without the hint.
+    pub fn closest_point_hinted(&self, query: &Point3<f64>, max_distance: f64, hint: u32) -> Option<SurfaceHit> {
+        let Some(&[a, b, c]) = self.mesh.triangles.get(hint as usize) else {
+            return self.closest_point_within(query, max_distance);
+        };
+        if !query.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        let [a, b, c] = [a, b, c].map(|i| to_parry(&self.mesh.positions[i as usize]));
+        let bound = parry3d_f64::shape::Triangle::new(a, b, c).distance_to_local_point(to_parry(query), true);
+        if bound >= max_distance {
+            return self.closest_point_within(query, max_distance);
+        }
+        // A hair above the hint's own distance, so rounding cannot prune the hint itself.
+        let slack = 1e-9 * (bound + self.mesh.positions[0].coords.abs().max());
+        self.closest_point_within(query, bound + slack)
+            .or_else(|| self.closest_point_within(query, max_distance))
     }
 
     /// The closest surface point to `query` (`None` only for a non-finite query).
