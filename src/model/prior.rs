@@ -146,7 +146,8 @@ pub struct PriorFitOptions {
     /// Use every `stride`-th vertex (plus the landmark vertices) in the solve.
     pub stride: usize,
     /// Expected residual per coordinate, as a fraction of the template's IOD:
-    /// the balance between data and prior.
+    /// the balance between data and prior (0.05, about 3 mm: 0.1 and 0.03
+    /// both fitted the simulated suite worse).
     pub noise_iod: f64,
     /// Prior standard deviation of the expression weights.
     pub expression_sigma: f64,
@@ -158,18 +159,22 @@ pub struct PriorFitOptions {
     pub distance_limit: [f64; 2],
     /// Scale of the Geman-McClure weights of the closest points, in mean template edges.
     pub robust_scale: f64,
+    /// Prior standard deviation of the relative size change δ (0: the
+    /// landmark similarity's scale stays).
+    pub size_sigma: f64,
 }
 
 impl Default for PriorFitOptions {
     fn default() -> Self {
         PriorFitOptions {
-            iterations: 20,
+            iterations: 30,
             stride: 4,
-            noise_iod: 0.1,
+            noise_iod: 0.05,
             expression_sigma: 0.5,
-            landmark_weight: [10.0, 0.2],
+            landmark_weight: [10.0, 1.0],
             distance_limit: [10.0, 3.0],
             robust_scale: 1.0,
+            size_sigma: 0.05,
         }
     }
 }
@@ -179,6 +184,9 @@ impl Default for PriorFitOptions {
 pub struct PriorFit {
     pub identity: Vec<f64>,
     pub expression: Vec<f64>,
+    /// Relative size change δ of the mean about its centroid (the instance
+    /// is `mean + δ (mean − centroid) + modes`).
+    pub size_change: f64,
     /// Takes the prior's frame to the scan's.
     pub similarity: Similarity,
     /// The instance in the scan's frame and units.
@@ -209,7 +217,14 @@ pub fn fit_prior(
     let (scan, scan_landmarks, edge) = (target.scan, target.landmarks, target.edge);
     let n = prior.mean.len();
     let (kid, kex) = (prior.identity.len(), prior.expressions.len());
-    let k = kid + kex;
+    // One more unknown after the modes: a relative size change δ of the mean
+    // about its centroid. The landmark similarity's scale carries the
+    // annotation noise and the identity's own size; as a linear mode, fitted
+    // with the others, δ takes what the size modes cannot (a scale update by
+    // Umeyama on closest points would be biased by their sliding).
+    let with_size = options.size_sigma > 0.0;
+    let k = kid + kex + usize::from(with_size);
+    let centroid = Point3::from(prior.mean.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / n.max(1) as f64);
     let mut sample: Vec<usize> = (0..n).step_by(options.stride.max(1)).collect();
     let lm_pairs: Vec<(usize, Point3<f64>)> = landmarks
         .iter()
@@ -230,6 +245,24 @@ pub fn fit_prior(
             }
         }
     }
+    if with_size {
+        for (r, &v) in sample.iter().enumerate() {
+            for c in 0..3 {
+                b[(3 * r + c, k - 1)] = prior.mean[v][c] - centroid[c];
+            }
+        }
+    }
+    // The instance of the unknowns `x` in the prior's frame.
+    let instance = |x: &DVector<f64>| -> Vec<Point3<f64>> {
+        let mut inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..kid + kex]);
+        if with_size {
+            let d = x[k - 1];
+            for (p, m) in inst.iter_mut().zip(&prior.mean) {
+                *p += (m - centroid) * d;
+            }
+        }
+        inst
+    };
     let iod_template = crate::model::ict::inter_ocular_distance(
         &landmarks
             .iter()
@@ -252,6 +285,7 @@ pub fn fit_prior(
     let mut t = *initial;
     let mut mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
     let rules = CorrespondenceRules::default();
+    let mut previous: Option<Vec<correspondence::Correspondence>> = None;
     for iter in 0..options.iterations {
         let s = if options.iterations > 1 {
             iter as f64 / (options.iterations - 1) as f64
@@ -260,7 +294,7 @@ pub fn fit_prior(
         };
         let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
         let lm_weight = options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
-        let inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..]);
+        let inst = instance(&x);
         mesh.positions = inst.iter().map(|p| t.apply(p)).collect();
         let normals = vertex_normals(&mesh, NormalWeighting::Angle);
         let q: Vec<Point3<f64>> = sample.iter().map(|&v| mesh.positions[v]).collect();
@@ -271,66 +305,67 @@ pub fn fit_prior(
         r.robust = Some(crate::spatial::correspondence::RobustWeight::GemanMcClure {
             scale: options.robust_scale * edge,
         });
-        let (corr, _) = correspondence::find(&q, &qn, &Target::Surface(scan), &r, edge, None);
+        let (corr, _) =
+            correspondence::find_hinted(&q, &qn, &Target::Surface(scan), &r, edge, None, previous.as_deref());
         // Rows: accepted closest points as point-to-plane residuals along the
         // scan normal (tangential sliding costs nothing, which removes the bias
         // of point-to-point closest points), plus a weak point-to-point pull and
         // the landmarks; targets in the prior's frame.
         let inv = t.inverse();
-        let mut rows_b: Vec<(DVector<f64>, f64)> = Vec::new(); // (row of B, residual), already weighted
-        let row_of = |r: usize, dir: &nalgebra::Vector3<f64>| -> DVector<f64> {
-            let mut out = DVector::<f64>::zeros(k);
-            for c in 0..3 {
-                if dir[c] != 0.0 {
-                    out += b.row(3 * r + c).transpose() * dir[c];
-                }
+        let accepted: Vec<usize> = (0..corr.len())
+            .filter(|&r| corr[r].status == Status::Accepted)
+            .collect();
+        let rows = 4 * accepted.len() + 3 * lm_pairs.len();
+        let mut bw = DMatrix::<f64>::zeros(rows, k);
+        let mut rw = DVector::<f64>::zeros(rows);
+        let mut next = 0;
+        // Row `next` ← weight · (direction · B[sample row]), residual alike.
+        let mut push = |r: usize, dir: &nalgebra::Vector3<f64>, residual: f64, weight: f64| {
+            for j in 0..k {
+                bw[(next, j)] =
+                    weight * (dir.x * b[(3 * r, j)] + dir.y * b[(3 * r + 1, j)] + dir.z * b[(3 * r + 2, j)]);
             }
-            out
+            rw[next] = weight * residual;
+            next += 1;
         };
-        for (row, c) in corr.iter().enumerate() {
-            if c.status != Status::Accepted {
-                continue;
-            }
+        for &row in &accepted {
+            let c = &corr[row];
             let v = sample[row];
             let goal = inv.apply(&c.target);
             let n = inv.apply_vector(&c.normal);
-            let sw = c.weight.sqrt();
-            rows_b.push((row_of(row, &n) * sw, n.dot(&(goal - prior.mean[v])) * sw));
+            push(row, &n, n.dot(&(goal - prior.mean[v])), c.weight.sqrt());
             let pw = (0.1 * c.weight).sqrt();
             for axis in 0..3 {
                 let e = nalgebra::Vector3::ith(axis, 1.0);
-                rows_b.push((row_of(row, &e) * pw, (goal[axis] - prior.mean[v][axis]) * pw));
+                push(row, &e, goal[axis] - prior.mean[v][axis], pw);
             }
         }
         for (v, q) in &lm_pairs {
             let goal = inv.apply(q);
-            let sw = lm_weight.sqrt();
             for axis in 0..3 {
                 let e = nalgebra::Vector3::ith(axis, 1.0);
-                rows_b.push((row_of(slot[v], &e) * sw, (goal[axis] - prior.mean[*v][axis]) * sw));
+                push(slot[v], &e, goal[axis] - prior.mean[*v][axis], lm_weight.sqrt());
             }
-        }
-        let mut bw = DMatrix::<f64>::zeros(rows_b.len(), k);
-        let mut rw = DVector::<f64>::zeros(rows_b.len());
-        for (i, (r, y)) in rows_b.iter().enumerate() {
-            bw.row_mut(i).copy_from(&r.transpose());
-            rw[i] = *y;
         }
         let bt = bw.transpose();
         let mut normal = &bt * &bw;
         let rhs = &bt * &rw;
         for j in 0..k {
-            let prior_sd = if j < kid { 1.0 } else { options.expression_sigma };
+            let prior_sd = if j < kid {
+                1.0
+            } else if j < kid + kex {
+                options.expression_sigma
+            } else {
+                options.size_sigma
+            };
             normal[(j, j)] += sigma * sigma / (prior_sd * prior_sd);
         }
-        if let Some(sol) = normal.cholesky().map(|c| c.solve(&rhs)) {
+        let bounded: Vec<bool> = (0..k).map(|j| j >= kid && j < kid + kex).collect();
+        if let Some(sol) = box_constrained_solve(&normal, &rhs, &bounded) {
             x = sol;
-            for j in kid..k {
-                x[j] = x[j].clamp(0.0, 1.0);
-            }
         }
         // Similarity update from the accepted pairs and the landmarks.
-        let inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..]);
+        let inst = instance(&x);
         let mut src = Vec::new();
         let mut dst = Vec::new();
         let mut ww = Vec::new();
@@ -351,17 +386,139 @@ pub fn fit_prior(
         let scaled: Vec<Point3<f64>> = src.iter().map(|p| Point3::from(p.coords * t.scale)).collect();
         if let Ok(u) = umeyama(&scaled, &dst, Some(&ww), false) {
             t = Similarity {
-                scale: t.scale,
+                scale: t.scale * u.scale,
                 rotation: u.rotation,
                 translation: u.translation,
             };
         }
+        previous = Some(corr);
     }
-    let inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..]);
+    let inst = instance(&x);
     PriorFit {
         identity: x.as_slice()[..kid].to_vec(),
-        expression: x.as_slice()[kid..].to_vec(),
+        expression: x.as_slice()[kid..kid + kex].to_vec(),
+        size_change: if with_size { x[k - 1] } else { 0.0 },
         similarity: t,
         positions: inst.iter().map(|p| t.apply(p)).collect(),
+    }
+}
+
+/// Minimises `½ xᵀ N x − gᵀ x` (N symmetric positive definite) with the
+/// `bounded` unknowns in [0, 1]: blendshape weights outside that range are
+/// not faces. Clamping an unconstrained solution is not enough, since the
+/// other weights were chosen to compensate the clamped ones (it turned one
+/// expression into a mix of opposite shapes on the simulated suite).
+/// Active set first (variables that leave the box are fixed at the bound
+/// they crossed and the rest re-solved), then projected coordinate descent,
+/// which also releases bounds the active set fixed too eagerly.
+fn box_constrained_solve(n: &DMatrix<f64>, g: &DVector<f64>, bounded: &[bool]) -> Option<DVector<f64>> {
+    let k = g.len();
+    let mut fixed: Vec<Option<f64>> = vec![None; k];
+    let mut x = DVector::<f64>::zeros(k);
+    for _ in 0..k + 1 {
+        let free: Vec<usize> = (0..k).filter(|&j| fixed[j].is_none()).collect();
+        let mut rhs = DVector::<f64>::from_iterator(free.len(), free.iter().map(|&j| g[j]));
+        for (r, &i) in free.iter().enumerate() {
+            for (j, f) in fixed.iter().enumerate() {
+                if let Some(b) = f {
+                    rhs[r] -= n[(i, j)] * b;
+                }
+            }
+        }
+        let sub = DMatrix::<f64>::from_fn(free.len(), free.len(), |r, c| n[(free[r], free[c])]);
+        let sol = sub.cholesky()?.solve(&rhs);
+        let mut violated = false;
+        for (r, &j) in free.iter().enumerate() {
+            x[j] = sol[r];
+            if bounded[j] && !(0.0..=1.0).contains(&sol[r]) {
+                fixed[j] = Some(sol[r].clamp(0.0, 1.0));
+                violated = true;
+            }
+        }
+        for (j, f) in fixed.iter().enumerate() {
+            if let Some(b) = f {
+                x[j] = *b;
+            }
+        }
+        if !violated {
+            break;
+        }
+    }
+    // Projected coordinate descent, warm from the active-set point.
+    let mut residual = g - n * &x;
+    for _ in 0..200 {
+        let mut largest: f64 = 0.0;
+        for j in 0..k {
+            let d = n[(j, j)];
+            if d <= 0.0 {
+                continue;
+            }
+            let mut new = x[j] + residual[j] / d;
+            if bounded[j] {
+                new = new.clamp(0.0, 1.0);
+            }
+            let delta = new - x[j];
+            if delta != 0.0 {
+                x[j] = new;
+                residual.axpy(-delta, &n.column(j), 1.0);
+                largest = largest.max(delta.abs());
+            }
+        }
+        if largest < 1e-7 {
+            break;
+        }
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The box-constrained minimiser satisfies the KKT conditions: zero
+    /// gradient on free unknowns, a gradient pointing out of the box on
+    /// unknowns held at a bound.
+    #[test]
+    fn box_constrained_solve_meets_kkt_conditions() {
+        let k = 12;
+        // A correlated SPD matrix and a right-hand side that pushes several
+        // weights out of [0, 1].
+        let a = DMatrix::<f64>::from_fn(20, k, |i, j| {
+            ((i * 7 + j * 3) as f64 * 0.37).sin() + if i == j { 2.0 } else { 0.0 }
+        });
+        let n = a.transpose() * &a + DMatrix::<f64>::identity(k, k) * 0.01;
+        let g = DVector::<f64>::from_fn(k, |i, _| 8.0 * ((i as f64) * 1.3).cos());
+        let bounded: Vec<bool> = (0..k).map(|j| j >= 3).collect();
+        let x = box_constrained_solve(&n, &g, &bounded).unwrap();
+        let grad = &n * &x - &g;
+        let mut at_bound = 0;
+        for j in 0..k {
+            if bounded[j] {
+                assert!((-1e-12..=1.0 + 1e-12).contains(&x[j]), "x[{j}] = {}", x[j]);
+            }
+            let scale = 1e-6 * g.norm();
+            if bounded[j] && x[j] <= 1e-12 {
+                assert!(
+                    grad[j] >= -scale,
+                    "unknown {j} at 0 wants to decrease further: {}",
+                    grad[j]
+                );
+                at_bound += 1;
+            } else if bounded[j] && x[j] >= 1.0 - 1e-12 {
+                assert!(
+                    grad[j] <= scale,
+                    "unknown {j} at 1 wants to increase further: {}",
+                    grad[j]
+                );
+                at_bound += 1;
+            } else {
+                assert!(grad[j].abs() <= scale, "free unknown {j} has gradient {}", grad[j]);
+            }
+        }
+        assert!(at_bound > 0, "the test should exercise the bounds");
+        // Inside the box, the unconstrained solution comes back unchanged.
+        let inner = &n * DVector::<f64>::from_element(k, 0.5);
+        let y = box_constrained_solve(&n, &inner, &bounded).unwrap();
+        assert!((y - DVector::<f64>::from_element(k, 0.5)).norm() < 1e-9);
     }
 }
