@@ -62,8 +62,15 @@ pub struct RegistrationOptions {
     /// Stiffness α of each stage, decreasing.
     pub stiffness: Vec<f64>,
     /// Gauss-Newton iterations per stage (fewer when the mesh stops moving).
+    /// The system matrix is factorised once per stage (see the fallback
+    /// targets in the fitting loop); each iteration costs new closest
+    /// points and three solves.
     pub iterations_per_stage: usize,
-    /// Landmark weight γ at the first and the last stage (geometric in between).
+    /// Landmark weight γ at the first and the last stage (geometric in
+    /// between). Light by default: the prior fit has already placed the face
+    /// by its landmarks, and annotations carry millimetres of noise that drag
+    /// vertices sideways (simulated suite: 1.08 mm with [10, 1], 1.02 with
+    /// [1, 0.1]). Without a prior, raise it.
     pub landmark_weight: [f64; 2],
     /// Weight β tying the auxiliary normals to the previous iterate's.
     pub normal_weight: f64,
@@ -92,8 +99,8 @@ impl Default for RegistrationOptions {
         RegistrationOptions {
             method: Method::Laplacian,
             stiffness: vec![300.0, 100.0, 30.0, 10.0, 3.0],
-            iterations_per_stage: 3,
-            landmark_weight: [10.0, 1.0],
+            iterations_per_stage: 2,
+            landmark_weight: [1.0, 0.1],
             normal_weight: 1.0,
             rules: CorrespondenceRules::default(),
             distance_limit: [10.0, 4.0],
@@ -233,10 +240,28 @@ fn curve_plane_point(curve: &[Point3<f64>], p: &Point3<f64>, n: &Vector3<f64>) -
 
 /// Removes scan vertices farther than `limit` from the aligned template and
 /// components smaller than 1% of the largest; returns how many were removed.
-fn clean_scan(scan: &mut TriMesh, template: &SurfaceIndex, limit: f64) -> usize {
+fn clean_scan(scan: &mut TriMesh, template: &TriMesh, limit: f64) -> Result<usize, RegisterError> {
     let before = scan.vertex_count();
-    let hits = template.closest_points(&scan.positions, limit);
-    let keep: Vec<bool> = hits.iter().map(|h| h.is_some()).collect();
+    // Most scan points decide on the nearest template *vertex* (a kd-tree is
+    // several times faster than exact surface queries): the surface is no
+    // farther than that vertex, and no nearer than its distance minus the
+    // longest template edge. Only the points in between need the exact test.
+    let longest = Edges::new(template)
+        .edges
+        .iter()
+        .map(|&[a, b]| (template.positions[a as usize] - template.positions[b as usize]).norm())
+        .fold(0.0, f64::max);
+    let vertices = crate::spatial::PointIndex::new(&template.positions).map_err(RegisterError::Template)?;
+    let nearest = vertices.nearest_many(&scan.positions);
+    let unsure: Vec<usize> = (0..nearest.len())
+        .filter(|&i| nearest[i].is_some_and(|(_, d)| d > limit && d <= limit + longest))
+        .collect();
+    let surface = SurfaceIndex::new(template).map_err(RegisterError::Template)?;
+    let exact = surface.closest_points(&unsure.iter().map(|&i| scan.positions[i]).collect::<Vec<_>>(), limit);
+    let mut keep: Vec<bool> = nearest.iter().map(|h| h.is_some_and(|(_, d)| d <= limit)).collect();
+    for (&i, h) in unsure.iter().zip(&exact) {
+        keep[i] = h.is_some();
+    }
     scan.retain_vertices(&keep);
     let c = connected_components(scan);
     if let Some(&largest) = c.triangle_counts.first() {
@@ -247,7 +272,7 @@ fn clean_scan(scan: &mut TriMesh, template: &SurfaceIndex, limit: f64) -> usize 
             .collect();
         scan.retain_vertices(&keep);
     }
-    before - scan.vertex_count()
+    Ok(before - scan.vertex_count())
 }
 
 /// Registers `template` onto `scan` given the scan's landmarks in the
@@ -335,11 +360,7 @@ pub fn register_with_progress(
     let t = Instant::now();
     let mut work_scan = TriMesh::new(scan.positions.clone(), scan.triangles.clone());
     let removed = match options.clean_distance_iod {
-        Some(k) if iod.is_finite() => clean_scan(
-            &mut work_scan,
-            &SurfaceIndex::new(&aligned).map_err(RegisterError::Template)?,
-            k * iod,
-        ),
+        Some(k) if iod.is_finite() => clean_scan(&mut work_scan, &aligned, k * iod)?,
         _ => 0,
     };
     if work_scan.triangle_count() == 0 {
@@ -430,6 +451,7 @@ pub fn register_with_progress(
     let mut log = Vec::new();
     let stages = options.stiffness.len();
     let mut current = aligned.clone();
+    let mut previous: Option<Vec<correspondence::Correspondence>> = None;
     for (stage, &alpha) in options.stiffness.iter().enumerate() {
         let s = if stages > 1 {
             stage as f64 / (stages - 1) as f64
@@ -445,11 +467,22 @@ pub fn register_with_progress(
                 scale: options.robust_scale * edge,
             });
         }
+        // Per-vertex weights of the stage's factorisation (see below).
+        let mut slot: Vec<f64> = Vec::new();
+        let mut factorised_stage = false;
         for _ in 0..options.iterations_per_stage {
             let t = Instant::now();
             current.positions.clone_from(&v);
             let normals = vertex_normals(&current, NormalWeighting::Angle);
-            let (corr, report) = correspondence::find(&v, &normals, &Target::Surface(&scan_index), &rules, edge, None);
+            let (corr, report) = correspondence::find_hinted(
+                &v,
+                &normals,
+                &Target::Surface(&scan_index),
+                &rules,
+                edge,
+                None,
+                previous.as_deref(),
+            );
             timings.correspondences += t.elapsed().as_secs_f64();
             if report.accepted == 0 && stage == 0 {
                 return Err(RegisterError::NoOverlap);
@@ -496,6 +529,26 @@ pub fn register_with_progress(
                     }
                 }
             }
+            // One factorisation per stage, with the weights of its first
+            // iteration. Later iterations keep each vertex's total weight:
+            // a larger new weight is capped, and what a smaller one leaves
+            // goes to a fallback target (the start shape on the back of the
+            // head, else the current position: a proximal term, zero at a
+            // fixed point). Refactorising every iteration instead measured
+            // 0.95 against 0.97 mm on the simulated suite for 1.6 against 1.2 s.
+            if !factorised_stage {
+                slot.clone_from(&w);
+            } else {
+                for i in 0..n {
+                    if w[i] > slot[i] {
+                        target[i] *= slot[i] / w[i];
+                        w[i] = slot[i];
+                    } else if slot[i] > w[i] {
+                        let fallback = if is_back[i] { start[i] } else { v[i] };
+                        add(i, slot[i] - w[i], &fallback, &mut w, &mut target);
+                    }
+                }
+            }
             let new_v = match options.method {
                 Method::Laplacian => {
                     // ñ: the current triangles' normal columns.
@@ -511,15 +564,18 @@ pub fn register_with_progress(
                     for t in 0..f {
                         diag.add_triplet(n + t, n + t, options.normal_weight);
                     }
-                    let diag: CsMat<f64> = diag.to_csr();
-                    // The pattern (DᵀD plus a diagonal that is never zero) is fixed: one symbolic analysis.
-                    let a_mat = &dtd.map(|x| x * alpha * edge * edge) + &diag;
-                    let t = Instant::now();
-                    match solver.as_mut() {
-                        None => solver = Some(SpdSolver::new(&a_mat)?),
-                        Some(s) => s.refactorise(&a_mat)?,
+                    if !factorised_stage {
+                        let diag: CsMat<f64> = diag.to_csr();
+                        // The pattern (DᵀD plus a diagonal that is never zero) is fixed: one symbolic analysis.
+                        let a_mat = &dtd.map(|x| x * alpha * edge * edge) + &diag;
+                        let t = Instant::now();
+                        match solver.as_mut() {
+                            None => solver = Some(SpdSolver::new(&a_mat)?),
+                            Some(s) => s.refactorise(&a_mat)?,
+                        }
+                        factorised_stage = true;
+                        timings.factorisation += t.elapsed().as_secs_f64();
                     }
-                    timings.factorisation += t.elapsed().as_secs_f64();
                     let t = Instant::now();
                     let mut rhs = vec![0.0; 3 * (n + f)];
                     for c in 0..3 {
@@ -539,7 +595,14 @@ pub fn register_with_progress(
                 }
                 Method::Nicp => {
                     let t = Instant::now();
-                    let new_v = nicp.step(NICP_STIFFNESS_SCALE * alpha * edge * edge, &w, &target, &mut nicp_x)?;
+                    let new_v = nicp.step(
+                        NICP_STIFFNESS_SCALE * alpha * edge * edge,
+                        &w,
+                        &target,
+                        !factorised_stage,
+                        &mut nicp_x,
+                    )?;
+                    factorised_stage = true;
                     timings.factorisation += t.elapsed().as_secs_f64();
                     new_v
                 }
@@ -552,6 +615,7 @@ pub fn register_with_progress(
                 max_move = max_move.max((p - v[i]).norm());
                 v[i] = p;
             }
+            previous = Some(corr);
             log.push(IterationLog {
                 stage,
                 stiffness: alpha,
@@ -571,7 +635,15 @@ pub fn register_with_progress(
     let normals = vertex_normals(&current, NormalWeighting::Angle);
     let mut final_rules = options.rules.clone();
     final_rules.max_distance = Some(DistanceLimit::EdgeMultiple(options.distance_limit[1]));
-    let (corr, _) = correspondence::find(&v, &normals, &Target::Surface(&scan_index), &final_rules, edge, None);
+    let (corr, _) = correspondence::find_hinted(
+        &v,
+        &normals,
+        &Target::Surface(&scan_index),
+        &final_rules,
+        edge,
+        None,
+        previous.as_deref(),
+    );
     timings.correspondences += t.elapsed().as_secs_f64();
     let corresponded: Vec<bool> = corr.iter().map(|c| c.status == Status::Accepted).collect();
     let distances: Vec<f64> = scan_index

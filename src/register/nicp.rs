@@ -46,14 +46,43 @@ impl Nicp {
 
     /// One step with smoothness weight `alpha`, per-vertex weights `w` and
     /// weighted target sums `target` (`Σ weight · point`); updates `x` and
-    /// returns the deformed vertices.
+    /// returns the deformed vertices. With `refactorise` false, the factor of
+    /// the previous step serves (the caller kept `alpha` and `w`).
     pub fn step(
         &mut self,
         alpha: f64,
         w: &[f64],
         target: &[Vector3<f64>],
+        refactorise: bool,
         x: &mut Vec<f64>,
     ) -> Result<Vec<Point3<f64>>, RegisterError> {
+        let n = self.rest.len();
+        let dim = 4 * n;
+        let eps = 1e-6 * alpha;
+        if refactorise || self.solver.is_none() {
+            self.factorise(alpha, w)?;
+        }
+        let mut rhs = vec![0.0; 3 * dim];
+        for c in 0..3 {
+            for i in 0..n {
+                let h = [self.rest[i].x, self.rest[i].y, self.rest[i].z, 1.0];
+                for r in 0..4 {
+                    rhs[c * dim + 4 * i + r] = h[r] * target[i][c] + eps * x[c * dim + 4 * i + r];
+                }
+            }
+        }
+        self.solver.as_ref().expect("factorised").solve_in_place(&mut rhs, 3);
+        *x = rhs;
+        Ok((0..n)
+            .map(|i| {
+                let h = [self.rest[i].x, self.rest[i].y, self.rest[i].z, 1.0];
+                let coord = |c: usize| (0..4).map(|r| h[r] * x[c * dim + 4 * i + r]).sum::<f64>();
+                Point3::new(coord(0), coord(1), coord(2))
+            })
+            .collect())
+    }
+
+    fn factorise(&mut self, alpha: f64, w: &[f64]) -> Result<(), RegisterError> {
         let n = self.rest.len();
         let dim = 4 * n;
         let eps = 1e-6 * alpha;
@@ -88,23 +117,6 @@ impl Nicp {
             None => self.solver = Some(SpdSolver::new(&a)?),
             Some(s) => s.refactorise(&a)?,
         }
-        let mut rhs = vec![0.0; 3 * dim];
-        for c in 0..3 {
-            for i in 0..n {
-                let h = [self.rest[i].x, self.rest[i].y, self.rest[i].z, 1.0];
-                for r in 0..4 {
-                    rhs[c * dim + 4 * i + r] = h[r] * target[i][c] + eps * x[c * dim + 4 * i + r];
-                }
-            }
-        }
-        self.solver.as_ref().expect("factorised").solve_in_place(&mut rhs, 3);
-        *x = rhs;
-        Ok((0..n)
-            .map(|i| {
-                let h = [self.rest[i].x, self.rest[i].y, self.rest[i].z, 1.0];
-                let coord = |c: usize| (0..4).map(|r| h[r] * x[c * dim + 4 * i + r]).sum::<f64>();
-                Point3::new(coord(0), coord(1), coord(2))
-            })
-            .collect())
+        Ok(())
     }
 }
