@@ -42,7 +42,7 @@ def umeyama(src, dst):
 
 CASES = [
     ("neutral-1view-mm", "--expression neutral"),
-    ("happy-2view-m", "--expression happy --views 2 --unit m"),
+    ("happy-2view-m", "--expression happy --views 2 --resolution-mm 0.7 --unit m"),
     ("surprise-hand-cm", "--expression surprise --occluder hand --outliers 0.02 --unit cm"),
     ("fear-crop-mm", "--expression fear --crop-mm 85"),
 ]

@@ -23,9 +23,13 @@ fn suite() -> Vec<Case> {
         rotation_deg: [6.0, -10.0, 4.0],
         translation_mm: [15.0, -25.0, 500.0],
         landmark_noise_mm: 2.0,
+        // Personal detail the prior cannot reproduce, as on real faces.
+        detail_mm: 1.5,
         seed,
         ..Default::default()
     };
+    // Two views at 0.7 mm give 130k-150k-vertex scans, one view 50k-60k.
+    let two_views = vec![-35.0, 35.0];
     vec![
         Case {
             name: "neutral-1view-mm",
@@ -35,7 +39,8 @@ fn suite() -> Vec<Case> {
             name: "happy-2view-m",
             spec: ScanSpec {
                 expression: Expression::Happy,
-                views_deg: vec![-35.0, 35.0],
+                views_deg: two_views.clone(),
+                resolution_mm: 0.7,
                 unit: Unit::Metres,
                 ..base(2)
             },
@@ -79,10 +84,20 @@ fn suite() -> Vec<Case> {
             name: "disgust-2view-noisy",
             spec: ScanSpec {
                 expression: Expression::Disgust,
-                views_deg: vec![-35.0, 35.0],
+                views_deg: two_views.clone(),
+                resolution_mm: 0.7,
                 noise_mm: 0.4,
                 landmark_noise_mm: 3.0,
                 ..base(7)
+            },
+        },
+        Case {
+            name: "neutral-2view-mm",
+            spec: ScanSpec {
+                views_deg: two_views.clone(),
+                resolution_mm: 0.7,
+                landmark_noise_mm: 1.5,
+                ..base(8)
             },
         },
     ]
@@ -90,7 +105,7 @@ fn suite() -> Vec<Case> {
 
 #[test]
 fn simulated_suite_accuracy() {
-    run_suite(RegistrationOptions::default(), 1.5, 0.001);
+    run_suite(RegistrationOptions::default(), 1.1, 0.001);
 }
 
 /// Amberg's NICP on the same suite, from the same prior start.
@@ -102,7 +117,7 @@ fn simulated_suite_accuracy_nicp() {
             method: Method::Nicp,
             ..Default::default()
         },
-        2.0,
+        1.2,
         0.01,
     );
 }
@@ -164,7 +179,7 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64, max_flipped_fraction: 
     }
     let n = suite().len() as f64;
     println!("suite mean {:.3} mm, worst case {:.3} mm", total / n, worst);
-    // Measured 1.22 mm (Laplacian) and 1.37 mm (NICP) when this was written; the goal is under 1.0 mm.
+    // Measured 0.95 mm (Laplacian) and 0.97 mm (NICP) when this was written, with 1.5 mm of out-of-model detail.
     assert!(
         total / n < limit_mm,
         "{:?}: mean visible error {:.3} mm",

@@ -92,6 +92,15 @@ enum Command {
         landmark_noise_mm: f64,
         #[arg(long)]
         crop_mm: Option<f64>,
+        /// Amplitude of personal shape detail outside the ICT model's span (mm).
+        #[arg(long, default_value_t = 1.5)]
+        detail_mm: f64,
+        /// Scanner grid spacing (mm): 0.7 gives two-view scans of 130k-170k vertices.
+        #[arg(long, default_value_t = 0.8)]
+        resolution_mm: f64,
+        /// Depth noise along the view ray, standard deviation (mm).
+        #[arg(long, default_value_t = 0.15)]
+        noise_mm: f64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -216,6 +225,9 @@ fn main() -> ExitCode {
             outliers,
             landmark_noise_mm,
             crop_mm,
+            detail_mm,
+            resolution_mm,
+            noise_mm,
             seed,
         } => synth(
             &model,
@@ -224,9 +236,14 @@ fn main() -> ExitCode {
             views,
             &unit,
             &occluder,
-            outliers,
-            landmark_noise_mm,
-            crop_mm,
+            SynthDefects {
+                outliers,
+                landmark_noise_mm,
+                crop_mm,
+                detail_mm,
+                resolution_mm,
+                noise_mm,
+            },
             seed,
         ),
         Command::Convert {
@@ -523,7 +540,16 @@ fn closest(mesh_path: &Path, points: &Path, out: &Path) -> Result<()> {
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
+/// The simulated scan's defects (see `morphface synth --help`).
+struct SynthDefects {
+    outliers: f64,
+    landmark_noise_mm: f64,
+    crop_mm: Option<f64>,
+    detail_mm: f64,
+    resolution_mm: f64,
+    noise_mm: f64,
+}
+
 fn synth(
     model_path: &Path,
     out: &Path,
@@ -531,11 +557,27 @@ fn synth(
     views: usize,
     unit: &str,
     occluders: &[String],
-    outliers: f64,
-    landmark_noise_mm: f64,
-    crop_mm: Option<f64>,
+    defects: SynthDefects,
     seed: u64,
 ) -> Result<()> {
+    for (name, v) in [
+        ("--detail-mm", defects.detail_mm),
+        ("--noise-mm", defects.noise_mm),
+        ("--landmark-noise-mm", defects.landmark_noise_mm),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(format!("{name} must be a finite non-negative number, got {v}"));
+        }
+    }
+    if !(defects.resolution_mm.is_finite() && defects.resolution_mm >= 0.2) {
+        return Err(format!(
+            "--resolution-mm must be at least 0.2, got {}",
+            defects.resolution_mm
+        ));
+    }
+    if !(0.0..=1.0).contains(&defects.outliers) {
+        return Err(format!("--outliers is a fraction in [0, 1], got {}", defects.outliers));
+    }
     use morphface::model::ict::{Expression, IctModel};
     use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
     let expression = Expression::ALL
@@ -573,9 +615,12 @@ fn synth(
         views_deg,
         unit,
         occluders,
-        outlier_fraction: outliers,
-        landmark_noise_mm,
-        crop_radius_mm: crop_mm,
+        outlier_fraction: defects.outliers,
+        landmark_noise_mm: defects.landmark_noise_mm,
+        crop_radius_mm: defects.crop_mm,
+        detail_mm: defects.detail_mm,
+        resolution_mm: defects.resolution_mm,
+        noise_mm: defects.noise_mm,
         rotation_deg: [5.0, -8.0, 3.0],
         translation_mm: [10.0, -20.0, 400.0],
         seed,

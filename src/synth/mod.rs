@@ -72,6 +72,10 @@ pub struct ScanSpec {
     pub crop_radius_mm: Option<f64>,
     /// Standard deviation of the landmark annotation noise, per axis.
     pub landmark_noise_mm: f64,
+    /// Amplitude of personal shape detail outside the model's span: smooth
+    /// bumps and dents (15-35 mm wide) along the skin normal, applied to
+    /// the true face, so a linear prior cannot reproduce the truth exactly.
+    pub detail_mm: f64,
     pub seed: u64,
 }
 
@@ -91,6 +95,7 @@ impl Default for ScanSpec {
             occluders: Vec::new(),
             crop_radius_mm: None,
             landmark_noise_mm: 0.0,
+            detail_mm: 0.0,
             seed: 1,
         }
     }
@@ -252,6 +257,42 @@ fn occluder_meshes(o: Occluder, face: &TriMesh, lm: &[u32], axes: &Rotation3<f64
     }
 }
 
+/// Displaces `face` (mm) along its normals by a sum of Gaussian bumps of
+/// random sign and width centred on random vertices: about one bump per
+/// 15 cm² of skin, each of amplitude up to `amplitude`.
+fn add_detail(face: &mut TriMesh, amplitude: f64, rng: &mut StdRng) {
+    let normals = vertex_normals(face, NormalWeighting::Angle);
+    let area: f64 = (0..face.triangle_count())
+        .map(|t| {
+            let [a, b, c] = face.triangle_points(t);
+            0.5 * (b - a).cross(&(c - a)).norm()
+        })
+        .sum();
+    let count = ((area / 1500.0).round() as usize).max(1);
+    let n = face.vertex_count();
+    let bumps: Vec<(Point3<f64>, f64, f64)> = (0..count)
+        .map(|_| {
+            let centre = face.positions[rng.random_range(0..n)];
+            let width = rng.random_range(7.5..17.5);
+            let height = amplitude * rng.random_range(-1.0..1.0);
+            (centre, width, height)
+        })
+        .collect();
+    let offsets: Vec<f64> = face
+        .positions
+        .iter()
+        .map(|p| {
+            bumps
+                .iter()
+                .map(|(c, w, h)| h * (-(p - c).norm_squared() / (2.0 * w * w)).exp())
+                .sum()
+        })
+        .collect();
+    for ((p, nrm), d) in face.positions.iter_mut().zip(&normals).zip(offsets) {
+        *p += nrm * d;
+    }
+}
+
 /// One view's depth image: per pixel the nearest depth and whether it is skin.
 struct DepthImage {
     width: usize,
@@ -347,7 +388,11 @@ pub fn simulate(model: &IctModel, spec: &ScanSpec) -> SimulatedScan {
         .iter()
         .map(|p| pose * Point3::from(p.coords * 10.0) + shift)
         .collect();
-    let face = TriMesh::new(face_pts.clone(), model.neutral.triangles.clone());
+    let mut face = TriMesh::new(face_pts, model.neutral.triangles.clone());
+    if spec.detail_mm > 0.0 {
+        add_detail(&mut face, spec.detail_mm, &mut rng);
+    }
+    let face_pts = face.positions.clone();
     let mut surfaces = vec![Surface {
         mesh: face.clone(),
         face: true,
