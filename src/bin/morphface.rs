@@ -550,6 +550,7 @@ struct SynthDefects {
     noise_mm: f64,
 }
 
+#[allow(clippy::too_many_arguments)] // one argument per CLI flag group
 fn synth(
     model_path: &Path,
     out: &Path,
