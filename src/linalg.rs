@@ -142,6 +142,46 @@ impl SpdSolver {
     }
 }
 
+/// Dense products on the library's thread pool: faer with the pool's
+/// threads (passed explicitly; faer's global setting is never touched).
+fn dense_par() -> faer::Par {
+    match crate::parallel::thread_count() {
+        0 | 1 => faer::Par::Seq,
+        n => faer::Par::rayon(n),
+    }
+}
+
+/// `aᵀ b` (a: m × k, b: m × l), the Gram-type product of least squares.
+pub fn gram_product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> faer::Mat<f64> {
+    let mut out = faer::Mat::<f64>::zeros(a.ncols(), b.ncols());
+    crate::parallel::install(|| {
+        faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, a.transpose(), b, 1.0, dense_par())
+    });
+    out
+}
+
+/// `a b` on the library's pool.
+pub fn product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> faer::Mat<f64> {
+    let mut out = faer::Mat::<f64>::zeros(a.nrows(), b.ncols());
+    crate::parallel::install(|| {
+        faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, a, b, 1.0, dense_par())
+    });
+    out
+}
+
+/// Column `j` of a column-major matrix as a slice.
+pub fn column(m: faer::MatRef<'_, f64>, j: usize) -> &[f64] {
+    m.col(j).try_as_col_major().expect("contiguous columns").as_slice()
+}
+
+/// Column `j` of a column-major matrix as a mutable slice.
+pub fn column_mut(m: faer::MatMut<'_, f64>, j: usize) -> &mut [f64] {
+    m.col_mut(j)
+        .try_as_col_major_mut()
+        .expect("contiguous columns")
+        .as_slice_mut()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

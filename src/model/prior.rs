@@ -162,6 +162,9 @@ pub struct PriorFitOptions {
     /// Prior standard deviation of the relative size change δ (0: the
     /// landmark similarity's scale stays).
     pub size_sigma: f64,
+    /// The first this many iterations use every third sampled vertex only
+    /// (far from the answer, a sparser sample moves the fit just as well).
+    pub coarse_iterations: usize,
 }
 
 impl Default for PriorFitOptions {
@@ -175,6 +178,7 @@ impl Default for PriorFitOptions {
             distance_limit: [10.0, 3.0],
             robust_scale: 1.0,
             size_sigma: 0.05,
+            coarse_iterations: 10,
         }
     }
 }
@@ -225,33 +229,42 @@ pub fn fit_prior(
     let with_size = options.size_sigma > 0.0;
     let k = kid + kex + usize::from(with_size);
     let centroid = Point3::from(prior.mean.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / n.max(1) as f64);
-    let mut sample: Vec<usize> = (0..n).step_by(options.stride.max(1)).collect();
     let lm_pairs: Vec<(usize, Point3<f64>)> = landmarks
         .iter()
         .zip(scan_landmarks)
         .filter(|(v, q)| **v != u32::MAX && q.iter().all(|x| x.is_finite()))
         .map(|(&v, q)| (v as usize, *q))
         .collect();
-    sample.extend(lm_pairs.iter().map(|(v, _)| *v));
-    sample.sort_unstable();
-    sample.dedup();
-    let slot: std::collections::HashMap<usize, usize> = sample.iter().enumerate().map(|(r, &v)| (v, r)).collect();
-    // B restricted to the sample: 3|S| × k.
-    let mut b = DMatrix::<f64>::zeros(3 * sample.len(), k);
-    for (j, mode) in prior.identity.iter().chain(&prior.expressions).enumerate() {
-        for (r, &v) in sample.iter().enumerate() {
-            for c in 0..3 {
-                b[(3 * r + c, j)] = mode[3 * v + c] as f64;
+    // The sample of vertices in the solve, with B restricted to it (3|S| × k).
+    let level = |stride: usize| {
+        let mut sample: Vec<usize> = (0..n).step_by(stride.max(1)).collect();
+        sample.extend(lm_pairs.iter().map(|(v, _)| *v));
+        sample.sort_unstable();
+        sample.dedup();
+        let slot: std::collections::HashMap<usize, usize> = sample.iter().enumerate().map(|(r, &v)| (v, r)).collect();
+        let mut b = faer::Mat::<f64>::zeros(3 * sample.len(), k);
+        for (j, mode) in prior.identity.iter().chain(&prior.expressions).enumerate() {
+            let col = crate::linalg::column_mut(b.as_mut(), j);
+            for (r, &v) in sample.iter().enumerate() {
+                for c in 0..3 {
+                    col[3 * r + c] = mode[3 * v + c] as f64;
+                }
             }
         }
-    }
-    if with_size {
-        for (r, &v) in sample.iter().enumerate() {
-            for c in 0..3 {
-                b[(3 * r + c, k - 1)] = prior.mean[v][c] - centroid[c];
+        if with_size {
+            let col = crate::linalg::column_mut(b.as_mut(), k - 1);
+            for (r, &v) in sample.iter().enumerate() {
+                for c in 0..3 {
+                    col[3 * r + c] = prior.mean[v][c] - centroid[c];
+                }
             }
         }
-    }
+        (sample, slot, b)
+    };
+    // Early iterations, far from the answer, on a sparser sample.
+    let coarse_iterations = options.coarse_iterations.min(options.iterations);
+    let coarse = level(options.stride * 3);
+    let fine = level(options.stride);
     // The instance of the unknowns `x` in the prior's frame.
     let instance = |x: &DVector<f64>| -> Vec<Point3<f64>> {
         let mut inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..kid + kex]);
@@ -286,7 +299,15 @@ pub fn fit_prior(
     let mut mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
     let rules = CorrespondenceRules::default();
     let mut previous: Option<Vec<correspondence::Correspondence>> = None;
+    let mut wb = faer::Mat::<f64>::zeros(0, 0);
     for iter in 0..options.iterations {
+        let (sample, slot, b) = if iter < coarse_iterations { &coarse } else { &fine };
+        if iter == coarse_iterations {
+            previous = None;
+        }
+        if wb.nrows() != b.nrows() {
+            wb = faer::Mat::<f64>::zeros(b.nrows(), k);
+        }
         let s = if options.iterations > 1 {
             iter as f64 / (options.iterations - 1) as f64
         } else {
@@ -307,49 +328,52 @@ pub fn fit_prior(
         });
         let (corr, _) =
             correspondence::find_hinted(&q, &qn, &Target::Surface(scan), &r, edge, None, previous.as_deref());
-        // Rows: accepted closest points as point-to-plane residuals along the
-        // scan normal (tangential sliding costs nothing, which removes the bias
-        // of point-to-point closest points), plus a weak point-to-point pull and
-        // the landmarks; targets in the prior's frame.
+        // Each accepted closest point contributes the residual along the scan
+        // normal (tangential sliding costs nothing, which removes the bias of
+        // point-to-point closest points) plus a weak point-to-point pull, and
+        // each landmark a point-to-point term: per sample vertex r a 3×3
+        // weight W_r and a target g_r (in the prior's frame). The normal
+        // equations are Σ B_rᵀ W_r B_r and Σ B_rᵀ W_r (g_r − mean_r): W B is
+        // formed block by block, then one matrix product gives Bᵀ W B.
         let inv = t.inverse();
-        let accepted: Vec<usize> = (0..corr.len())
-            .filter(|&r| corr[r].status == Status::Accepted)
-            .collect();
-        let rows = 4 * accepted.len() + 3 * lm_pairs.len();
-        let mut bw = DMatrix::<f64>::zeros(rows, k);
-        let mut rw = DVector::<f64>::zeros(rows);
-        let mut next = 0;
-        // Row `next` ← weight · (direction · B[sample row]), residual alike.
-        let mut push = |r: usize, dir: &nalgebra::Vector3<f64>, residual: f64, weight: f64| {
-            for j in 0..k {
-                bw[(next, j)] =
-                    weight * (dir.x * b[(3 * r, j)] + dir.y * b[(3 * r + 1, j)] + dir.z * b[(3 * r + 2, j)]);
+        let mut w_blocks = vec![nalgebra::Matrix3::<f64>::zeros(); sample.len()];
+        let mut w_res = vec![nalgebra::Vector3::<f64>::zeros(); sample.len()];
+        for (row, c) in corr.iter().enumerate() {
+            if c.status != Status::Accepted {
+                continue;
             }
-            rw[next] = weight * residual;
-            next += 1;
-        };
-        for &row in &accepted {
-            let c = &corr[row];
             let v = sample[row];
-            let goal = inv.apply(&c.target);
             let n = inv.apply_vector(&c.normal);
-            push(row, &n, n.dot(&(goal - prior.mean[v])), c.weight.sqrt());
-            let pw = (0.1 * c.weight).sqrt();
-            for axis in 0..3 {
-                let e = nalgebra::Vector3::ith(axis, 1.0);
-                push(row, &e, goal[axis] - prior.mean[v][axis], pw);
-            }
+            let w = c.weight * (n * n.transpose() + nalgebra::Matrix3::identity() * 0.1);
+            w_res[row] += w * (inv.apply(&c.target) - prior.mean[v]);
+            w_blocks[row] += w;
         }
         for (v, q) in &lm_pairs {
-            let goal = inv.apply(q);
-            for axis in 0..3 {
-                let e = nalgebra::Vector3::ith(axis, 1.0);
-                push(slot[v], &e, goal[axis] - prior.mean[*v][axis], lm_weight.sqrt());
+            let r = slot[v];
+            w_blocks[r] += nalgebra::Matrix3::identity() * lm_weight;
+            w_res[r] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
+        }
+        for j in 0..k {
+            let (src, dst) = (
+                crate::linalg::column(b.as_ref(), j),
+                crate::linalg::column_mut(wb.as_mut(), j),
+            );
+            for (r, w) in w_blocks.iter().enumerate() {
+                let x = nalgebra::Vector3::new(src[3 * r], src[3 * r + 1], src[3 * r + 2]);
+                let y = w * x;
+                dst[3 * r..3 * r + 3].copy_from_slice(y.as_slice());
             }
         }
-        let bt = bw.transpose();
-        let mut normal = &bt * &bw;
-        let rhs = &bt * &rw;
+        let gram = crate::linalg::gram_product(b.as_ref(), wb.as_ref());
+        let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| gram[(i, j)]);
+        let rhs = DVector::<f64>::from_fn(k, |j, _| {
+            let col = crate::linalg::column(b.as_ref(), j);
+            w_res
+                .iter()
+                .enumerate()
+                .map(|(r, g)| col[3 * r] * g.x + col[3 * r + 1] * g.y + col[3 * r + 2] * g.z)
+                .sum()
+        });
         for j in 0..k {
             let prior_sd = if j < kid {
                 1.0
