@@ -62,9 +62,12 @@ pub fn read_array_from(reader: impl std::io::Read + std::io::Seek, name: &str) -
 
 /// An array to write into an `.npz` archive.
 pub enum NpyData<'a> {
+    F64(&'a [f64]),
     F32(&'a [f32]),
     I16(&'a [i16]),
     I64(&'a [i64]),
+    /// Fixed-width unicode strings (`<U{longest}`), as NumPy stores `str` arrays.
+    Str(&'a [String]),
 }
 
 /// Writes arrays (name, shape, data) as a deflate-compressed `.npz` archive
@@ -76,10 +79,23 @@ pub fn write_npz(path: &Path, arrays: &[(&str, Vec<u64>, NpyData)]) -> Result<()
             let mut zip = zip::ZipWriter::new(&mut buf);
             let options = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
             for (name, shape, data) in arrays {
-                let (descr, bytes): (&str, Vec<u8>) = match data {
-                    NpyData::F32(d) => ("<f4", d.iter().flat_map(|x| x.to_le_bytes()).collect()),
-                    NpyData::I16(d) => ("<i2", d.iter().flat_map(|x| x.to_le_bytes()).collect()),
-                    NpyData::I64(d) => ("<i8", d.iter().flat_map(|x| x.to_le_bytes()).collect()),
+                let (descr, bytes): (String, Vec<u8>) = match data {
+                    NpyData::F64(d) => ("<f8".into(), d.iter().flat_map(|x| x.to_le_bytes()).collect()),
+                    NpyData::Str(d) => {
+                        let width = d.iter().map(|s| s.chars().count()).max().unwrap_or(0).max(1);
+                        let mut bytes = Vec::with_capacity(4 * width * d.len());
+                        for s in d.iter() {
+                            let chars: Vec<char> = s.chars().collect();
+                            for i in 0..width {
+                                let c = chars.get(i).map_or(0, |&c| c as u32);
+                                bytes.extend_from_slice(&c.to_le_bytes());
+                            }
+                        }
+                        (format!("<U{width}"), bytes)
+                    }
+                    NpyData::F32(d) => ("<f4".into(), d.iter().flat_map(|x| x.to_le_bytes()).collect()),
+                    NpyData::I16(d) => ("<i2".into(), d.iter().flat_map(|x| x.to_le_bytes()).collect()),
+                    NpyData::I64(d) => ("<i8".into(), d.iter().flat_map(|x| x.to_le_bytes()).collect()),
                 };
                 let dims: Vec<String> = shape.iter().map(u64::to_string).collect();
                 let shape_text = if dims.len() == 1 {

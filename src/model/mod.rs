@@ -1,5 +1,14 @@
-//! Linear face models. For now: the ICT face model, the default template's
-//! source and the generator of faces with known correspondence.
+//! Linear face models: the ICT face model (the default template's source
+//! and the generator of faces with known correspondence), the shape prior
+//! that registration starts from, and the two-PCA morphable model of the
+//! paper's section 4 with its building, fitting and evaluation.
 
+pub mod build;
+pub mod fit;
 pub mod ict;
+pub mod morphable;
 pub mod prior;
+
+pub use build::{BuildOptions, BuildReport, ExpressionOrigin, PcaMethod, TrainingFace, Truncation, build_model};
+pub use fit::{FitOptions, ModelFit, fit_mesh};
+pub use morphable::{Coefficients, ModelError, MorphableModel, Subspace};

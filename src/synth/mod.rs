@@ -293,6 +293,65 @@ fn add_detail(face: &mut TriMesh, amplitude: f64, rng: &mut StdRng) {
     }
 }
 
+/// A face in the model's topology, in millimetres, with its labels.
+pub struct SyntheticFace {
+    pub identity: usize,
+    pub expression: Expression,
+    pub positions: Vec<Point3<f64>>,
+}
+
+/// A training set of the kind the paper's model learns from: `identities`
+/// people (ICT identity weights ~ N(0, 1) on all modes), each with personal
+/// shape detail of amplitude `detail_mm` outside the model's span, in every
+/// expression of `expressions`, each of its blendshapes at an intensity
+/// drawn from [0.6, 1], in mm.
+/// Neutral faces come first for each identity. Deterministic for a seed.
+pub fn face_set(
+    model: &IctModel,
+    identities: std::ops::Range<usize>,
+    expressions: &[Expression],
+    detail_mm: f64,
+    seed: u64,
+) -> Vec<SyntheticFace> {
+    let mut faces = Vec::new();
+    for person in identities {
+        let mut rng = StdRng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(person as u64));
+        let normal = Normal::new(0.0, 1.0).expect("unit normal");
+        let alpha: Vec<f64> = (0..model.identity.len()).map(|_| normal.sample(&mut rng)).collect();
+        let base: Vec<Point3<f64>> = model
+            .face(&alpha, &[])
+            .into_iter()
+            .map(|p| Point3::from(p.coords * 10.0))
+            .collect();
+        let mut neutral = TriMesh::new(base, model.neutral.triangles.clone());
+        if detail_mm > 0.0 {
+            add_detail(&mut neutral, detail_mm, &mut rng);
+        }
+        for &e in expressions {
+            // Each blendshape of the expression at its own intensity, so the
+            // same expression differs from person to person.
+            let weights: Vec<f64> = model
+                .expression_weights(e, 1.0)
+                .into_iter()
+                .map(|w| if w != 0.0 { w * rng.random_range(0.6..1.0) } else { 0.0 })
+                .collect();
+            let offsets = model.face(&[], &weights);
+            let positions = neutral
+                .positions
+                .iter()
+                .zip(offsets.iter().zip(&model.neutral.positions))
+                .map(|(p, (q, m))| p + (q - m) * 10.0)
+                .collect();
+            faces.push(SyntheticFace {
+                identity: person,
+                expression: e,
+                positions,
+            });
+        }
+    }
+    faces
+}
+
 /// One view's depth image: per pixel the nearest depth and whether it is skin.
 struct DepthImage {
     width: usize,

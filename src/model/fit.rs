@@ -1,0 +1,525 @@
+//! Fitting the morphable model (paper §5.2): identity and expression
+//! coefficients found **jointly** (the two bases are not orthogonal to
+//! each other) from the observed vertices of a mesh in the model's
+//! topology, by regularised least squares under the model's prior
+//!
+//! `min_α ‖W^½ (A_o α − (y_o − mean_o))‖² / σ² + ‖α‖²`,
+//!
+//! `A = [U_id diag(σ_id)  U_exp diag(σ_exp)]`, whose minimiser is the mean
+//! of the Gaussian posterior `N(α̂, Σ)`, `Σ = (A_oᵀ W A_o / σ² + I)⁻¹`. The
+//! posterior gives every vertex, observed or not, an uncertainty: the
+//! root-mean-square distance of the vertex from its posterior mean,
+//! `sqrt(trace(A_v Σ A_vᵀ))`. Optionally with a similarity pose (alternated
+//! with the coefficients), robust (Huber) weights against outliers, and the
+//! noise level σ estimated from the residuals. [`fit_scan`] fits to a raw
+//! scan by model-space ICP, starting from landmarks.
+
+use super::morphable::{Coefficients, ModelError, MorphableModel, to_points};
+use crate::linalg::{column, column_mut, gram_product, product};
+use crate::mesh::TriMesh;
+use crate::mesh::geometry::{NormalWeighting, vertex_normals};
+use crate::rigid::{Similarity, umeyama};
+use crate::spatial::SurfaceIndex;
+use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, RobustWeight, Status, Target};
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+use nalgebra::Point3;
+
+/// Settings of [`fit_mesh`] and [`fit_scan`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct FitOptions {
+    /// Identity components used (`None`: all).
+    pub identity_components: Option<usize>,
+    /// Expression components used (`None`: all).
+    pub expression_components: Option<usize>,
+    /// Noise standard deviation per coordinate, in the data's units
+    /// (`None`: estimated from the residuals, starting from 1 % of the
+    /// mean face's RMS radius).
+    pub noise_sd: Option<f64>,
+    /// Also fit a similarity (rotation, translation, scale) from the model's frame to the data's.
+    pub rigid: bool,
+    /// Huber weights on the vertex residuals (threshold 2√3 σ).
+    pub robust: bool,
+    /// Alternations of coefficients with pose, weights and noise estimate.
+    pub iterations: usize,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        FitOptions {
+            identity_components: None,
+            expression_components: None,
+            noise_sd: None,
+            rigid: false,
+            robust: false,
+            iterations: 5,
+        }
+    }
+}
+
+/// A fitted model instance.
+#[derive(Clone, Debug)]
+pub struct ModelFit {
+    /// Posterior mean coefficients (standard-deviation units).
+    pub coefficients: Coefficients,
+    /// Takes the model's frame to the data's (identity unless `rigid`).
+    pub pose: Similarity,
+    /// The reconstructed face (all vertices) in the data's frame.
+    pub positions: Vec<Point3<f64>>,
+    /// Posterior RMS uncertainty of each vertex from the coefficients'
+    /// uncertainty, data units: large where nothing was observed. Shape
+    /// outside the model's span is not in it; for a predictive uncertainty
+    /// add the noise: `sqrt(vertex_sd² + 3 noise_sd²)`.
+    pub vertex_sd: Vec<f64>,
+    /// The noise standard deviation used (given or estimated), data units.
+    pub noise_sd: f64,
+    /// The final weight of each observation (1 without robust weights).
+    pub weights: Vec<f64>,
+    /// RMS distance of the observed vertices from their fit, data units.
+    pub rms_residual: f64,
+    /// Posterior covariance of the coefficients (identity then expression), row-major `K × K`.
+    pub covariance: Vec<f64>,
+}
+
+/// The model's columns in use: `A = [U_id diag(σ_id)  U_exp diag(σ_exp)]` (d × K).
+struct Design {
+    a: Mat<f64>,
+    mean: Vec<f64>,
+    kid: usize,
+}
+
+impl Design {
+    fn new(model: &MorphableModel, options: &FitOptions) -> Result<Design, ModelError> {
+        let kid = options
+            .identity_components
+            .unwrap_or(model.identity.components())
+            .min(model.identity.components());
+        let kex = options
+            .expression_components
+            .unwrap_or(model.expression.components())
+            .min(model.expression.components());
+        let d = model.identity.dimension();
+        let mut a = Mat::<f64>::zeros(d, kid + kex);
+        let columns = (0..kid)
+            .map(|j| (&model.identity, j))
+            .chain((0..kex).map(|j| (&model.expression, j)));
+        for (c, (sub, j)) in columns.enumerate() {
+            let sd = sub.variances[j].max(0.0).sqrt();
+            column_mut(a.as_mut(), c)
+                .iter_mut()
+                .zip(sub.direction(j))
+                .for_each(|(x, u)| *x = sd * u);
+        }
+        let mean = model
+            .identity
+            .mean
+            .iter()
+            .zip(&model.expression.mean)
+            .map(|(a, b)| a + b)
+            .collect();
+        Ok(Design { a, mean, kid })
+    }
+
+    fn k(&self) -> usize {
+        self.a.ncols()
+    }
+
+    /// `mean + A α` at every vertex.
+    fn instance(&self, alpha: &[f64]) -> Vec<Point3<f64>> {
+        let mut x = self.mean.clone();
+        for (j, &c) in alpha.iter().enumerate() {
+            x.iter_mut()
+                .zip(column(self.a.as_ref(), j))
+                .for_each(|(o, &u)| *o += c * u);
+        }
+        to_points(&x)
+    }
+
+    fn coefficients(&self, alpha: &[f64]) -> Coefficients {
+        Coefficients {
+            identity: alpha[..self.kid].to_vec(),
+            expression: alpha[self.kid..].to_vec(),
+        }
+    }
+}
+
+/// The posterior of α given targets `y` (model frame) at vertices `rows`
+/// with weights `w` and noise `sigma` (model units).
+struct Posterior {
+    alpha: Vec<f64>,
+    covariance: Mat<f64>,
+    /// Effective number of parameters the data determines (`K − trace Σ`).
+    dof: f64,
+}
+
+fn posterior(
+    design: &Design,
+    rows: &[usize],
+    y: &[Point3<f64>],
+    w: &[f64],
+    sigma: f64,
+) -> Result<Posterior, ModelError> {
+    let k = design.k();
+    let m = rows.len();
+    let mut ao = Mat::<f64>::zeros(3 * m, k);
+    let mut wao = Mat::<f64>::zeros(3 * m, k);
+    for j in 0..k {
+        let src = column(design.a.as_ref(), j);
+        let (dst, wdst) = (column_mut(ao.as_mut(), j), column_mut(wao.as_mut(), j));
+        for (r, &v) in rows.iter().enumerate() {
+            for c in 0..3 {
+                dst[3 * r + c] = src[3 * v + c];
+                wdst[3 * r + c] = w[r] * src[3 * v + c];
+            }
+        }
+    }
+    let mut resid = Mat::<f64>::zeros(3 * m, 1);
+    for (r, &v) in rows.iter().enumerate() {
+        for c in 0..3 {
+            resid[(3 * r + c, 0)] = y[r][c] - design.mean[3 * v + c];
+        }
+    }
+    let inv_var = 1.0 / (sigma * sigma);
+    let mut normal = gram_product(ao.as_ref(), wao.as_ref());
+    let rhs = gram_product(wao.as_ref(), resid.as_ref());
+    for i in 0..k {
+        for j in 0..k {
+            normal[(i, j)] *= inv_var;
+        }
+        normal[(i, i)] += 1.0;
+    }
+    let llt = normal
+        .llt(Side::Lower)
+        .map_err(|e| ModelError::Numerical(format!("the fit's normal equations are not positive definite: {e:?}")))?;
+    let mut b = rhs;
+    for i in 0..k {
+        b[(i, 0)] *= inv_var;
+    }
+    let alpha_m = llt.solve(&b);
+    let covariance = llt.solve(Mat::<f64>::identity(k, k));
+    let trace: f64 = (0..k).map(|i| covariance[(i, i)]).sum();
+    let alpha: Vec<f64> = (0..k).map(|i| alpha_m[(i, 0)]).collect();
+    if alpha.iter().any(|x| !x.is_finite()) {
+        return Err(ModelError::Numerical("the fitted coefficients are not finite".into()));
+    }
+    Ok(Posterior {
+        alpha,
+        covariance,
+        dof: k as f64 - trace,
+    })
+}
+
+/// `sqrt(trace(A_v Σ A_vᵀ))` per vertex, times `scale`.
+fn vertex_sd(design: &Design, covariance: &Mat<f64>, scale: f64) -> Result<Vec<f64>, ModelError> {
+    let k = design.k();
+    if k == 0 {
+        return Ok(vec![0.0; design.mean.len() / 3]);
+    }
+    // Σ = L Lᵀ, so aᵀ Σ a = ‖Lᵀ a‖²: the rows of A L.
+    let l = covariance
+        .llt(Side::Lower)
+        .map_err(|e| ModelError::Numerical(format!("posterior covariance: {e:?}")))?
+        .L()
+        .to_owned();
+    let al = product(design.a.as_ref(), l.as_ref());
+    let n = design.mean.len() / 3;
+    let mut var = vec![0.0; n];
+    for j in 0..k {
+        let col = column(al.as_ref(), j);
+        for (v, s) in var.iter_mut().enumerate() {
+            *s += col[3 * v] * col[3 * v] + col[3 * v + 1] * col[3 * v + 1] + col[3 * v + 2] * col[3 * v + 2];
+        }
+    }
+    Ok(var.into_iter().map(|s| scale * s.sqrt()).collect())
+}
+
+fn check_rows(model: &MorphableModel, observed: &[u32]) -> Result<Vec<usize>, ModelError> {
+    let n = model.vertex_count();
+    observed
+        .iter()
+        .map(|&v| {
+            if (v as usize) < n {
+                Ok(v as usize)
+            } else {
+                Err(ModelError::Invalid(format!(
+                    "observed vertex {v} is not one of the model's {n} vertices"
+                )))
+            }
+        })
+        .collect()
+}
+
+/// RMS radius of the mean face about its centroid (scale of the default noise level).
+fn mean_radius(design: &Design) -> f64 {
+    let p = to_points(&design.mean);
+    let c = p.iter().map(|q| q.coords).sum::<nalgebra::Vector3<f64>>() / p.len().max(1) as f64;
+    (p.iter().map(|q| (q.coords - c).norm_squared()).sum::<f64>() / p.len().max(1) as f64).sqrt()
+}
+
+/// Fits `model` to `mesh` (positions in the model's topology) using the
+/// vertices `observed` (all when `None`).
+pub fn fit_mesh(
+    model: &MorphableModel,
+    mesh: &[Point3<f64>],
+    observed: Option<&[u32]>,
+    options: &FitOptions,
+) -> Result<ModelFit, ModelError> {
+    if mesh.len() != model.vertex_count() {
+        return Err(ModelError::VertexCount {
+            got: mesh.len(),
+            expected: model.vertex_count(),
+        });
+    }
+    let rows: Vec<usize> = match observed {
+        Some(o) => check_rows(model, o)?,
+        None => (0..mesh.len()).collect(),
+    };
+    let rows: Vec<usize> = rows
+        .into_iter()
+        .filter(|&v| mesh[v].iter().all(|x| x.is_finite()))
+        .collect();
+    if rows.is_empty() {
+        return Err(ModelError::Invalid("no observed vertex with finite coordinates".into()));
+    }
+    if options.noise_sd.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+        return Err(ModelError::Invalid("noise_sd must be positive".into()));
+    }
+    let design = Design::new(model, options)?;
+    let y: Vec<Point3<f64>> = rows.iter().map(|&v| mesh[v]).collect();
+    let mean_pts = to_points(&design.mean);
+    let mut pose = Similarity::identity();
+    if options.rigid {
+        let src: Vec<Point3<f64>> = rows.iter().map(|&v| mean_pts[v]).collect();
+        pose = umeyama(&src, &y, None, true)
+            .map_err(|e| ModelError::Invalid(format!("initial pose from the observed vertices: {e}")))?;
+    }
+    let mut sigma = options.noise_sd.unwrap_or(0.01 * mean_radius(&design) * pose.scale);
+    let mut w = vec![1.0; rows.len()];
+    let rounds = if options.rigid || options.robust || options.noise_sd.is_none() {
+        options.iterations.max(1)
+    } else {
+        1
+    };
+    let mut post = None;
+    for _ in 0..rounds {
+        let inv = pose.inverse();
+        let y_model: Vec<Point3<f64>> = y.iter().map(|p| inv.apply(p)).collect();
+        let p = posterior(&design, &rows, &y_model, &w, sigma / pose.scale)?;
+        let fitted = design.instance(&p.alpha);
+        if options.rigid {
+            let src: Vec<Point3<f64>> = rows.iter().map(|&v| fitted[v]).collect();
+            if let Ok(t) = umeyama(&src, &y, Some(&w), true) {
+                pose = t;
+            }
+        }
+        let resid: Vec<f64> = rows
+            .iter()
+            .zip(&y)
+            .map(|(&v, q)| (pose.apply(&fitted[v]) - q).norm())
+            .collect();
+        if options.noise_sd.is_none() {
+            let (sw, swr): (f64, f64) = resid
+                .iter()
+                .zip(&w)
+                .fold((0.0, 0.0), |(a, b), (r, wi)| (a + wi, b + wi * r * r));
+            let dof = (3.0 * sw - p.dof).max(1.0);
+            let estimate = (swr / dof).sqrt();
+            if estimate.is_finite() && estimate > 0.0 {
+                sigma = estimate;
+            }
+        }
+        if options.robust {
+            let c = 2.0 * 3f64.sqrt() * sigma;
+            w = resid.iter().map(|&r| if r <= c { 1.0 } else { c / r }).collect();
+        }
+        post = Some(p);
+    }
+    let post = post.expect("at least one round");
+    let fitted = design.instance(&post.alpha);
+    let positions: Vec<Point3<f64>> = fitted.iter().map(|p| pose.apply(p)).collect();
+    let rms = (rows
+        .iter()
+        .zip(&y)
+        .map(|(&v, q)| (positions[v] - q).norm_squared())
+        .sum::<f64>()
+        / rows.len() as f64)
+        .sqrt();
+    let k = design.k();
+    Ok(ModelFit {
+        coefficients: design.coefficients(&post.alpha),
+        pose,
+        vertex_sd: vertex_sd(&design, &post.covariance, pose.scale)?,
+        positions,
+        noise_sd: sigma,
+        weights: w,
+        rms_residual: rms,
+        covariance: (0..k * k).map(|i| post.covariance[(i / k, i % k)]).collect(),
+    })
+}
+
+/// Settings of [`fit_scan`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ScanFitOptions {
+    /// Components, noise and robustness (the pose is always fitted).
+    pub fit: FitOptions,
+    /// Closest-point iterations.
+    pub iterations: usize,
+    /// Correspondence distance limit in mean model edges, first and last iteration.
+    pub distance_limit: [f64; 2],
+    /// Each landmark counts as this many vertices.
+    pub landmark_weight: f64,
+}
+
+impl Default for ScanFitOptions {
+    fn default() -> Self {
+        ScanFitOptions {
+            fit: FitOptions {
+                noise_sd: None,
+                ..FitOptions::default()
+            },
+            iterations: 20,
+            distance_limit: [10.0, 3.0],
+            landmark_weight: 10.0,
+        }
+    }
+}
+
+/// A fit to a raw scan, with the model vertices that found a scan point.
+#[derive(Clone, Debug)]
+pub struct ScanFit {
+    pub fit: ModelFit,
+    /// Model vertices with an accepted closest point at the last iteration.
+    pub corresponded: Vec<u32>,
+}
+
+/// Fits `model` directly to a raw `scan` (model-space ICP): the pose from
+/// the landmarks (`scan_landmarks[l]` is the scan position of the model's
+/// landmark `l`, NaN when missing; at least 3), then closest points on the
+/// scan (boundary, normal and distance rejection, Geman-McClure weights)
+/// alternated with the linear solve and a pose update. Data units.
+pub fn fit_scan(
+    model: &MorphableModel,
+    scan: &SurfaceIndex,
+    scan_landmarks: &[Point3<f64>],
+    options: &ScanFitOptions,
+) -> Result<ScanFit, ModelError> {
+    if scan_landmarks.len() != model.landmarks.len() {
+        return Err(ModelError::Invalid(format!(
+            "{} scan landmarks given, the model has {}",
+            scan_landmarks.len(),
+            model.landmarks.len()
+        )));
+    }
+    let design = Design::new(model, &options.fit)?;
+    let mean_pts = to_points(&design.mean);
+    let lm: Vec<(usize, Point3<f64>)> = model
+        .landmarks
+        .iter()
+        .zip(scan_landmarks)
+        .filter(|(_, q)| q.iter().all(|x| x.is_finite()))
+        .map(|(&v, q)| (v as usize, *q))
+        .collect();
+    let src: Vec<Point3<f64>> = lm.iter().map(|(v, _)| mean_pts[*v]).collect();
+    let dst: Vec<Point3<f64>> = lm.iter().map(|(_, q)| *q).collect();
+    let mut pose = crate::rigid::align_landmarks_robust(&src, &dst, true)
+        .map_err(|e| ModelError::Invalid(format!("pose from the landmarks: {e}")))?
+        .transform;
+    let mut mesh = TriMesh::new(mean_pts.clone(), model.triangles.clone());
+    let edges = crate::mesh::topology::Edges::new(&mesh);
+    let edge_model = crate::mesh::geometry::mean_edge_length(&mesh, &edges);
+    let mut sigma = options.fit.noise_sd.unwrap_or(0.01 * mean_radius(&design) * pose.scale);
+    let mut alpha = vec![0.0; design.k()];
+    let mut previous: Option<Vec<correspondence::Correspondence>> = None;
+    let mut last = None;
+    let iterations = options.iterations.max(1);
+    for it in 0..iterations {
+        let s = if iterations > 1 {
+            it as f64 / (iterations - 1) as f64
+        } else {
+            1.0
+        };
+        let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
+        let fitted = design.instance(&alpha);
+        mesh.positions = fitted.iter().map(|p| pose.apply(p)).collect();
+        let normals = vertex_normals(&mesh, NormalWeighting::Angle);
+        let edge = edge_model * pose.scale;
+        let rules = CorrespondenceRules {
+            max_distance: Some(DistanceLimit::EdgeMultiple(limit)),
+            robust: Some(RobustWeight::GemanMcClure { scale: edge }),
+            ..CorrespondenceRules::default()
+        };
+        let (corr, _) = correspondence::find_hinted(
+            &mesh.positions,
+            &normals,
+            &Target::Surface(scan),
+            &rules,
+            edge,
+            None,
+            previous.as_deref(),
+        );
+        let mut rows = Vec::new();
+        let mut y = Vec::new();
+        let mut w = Vec::new();
+        for (v, c) in corr.iter().enumerate() {
+            if c.status == Status::Accepted {
+                rows.push(v);
+                y.push(c.target);
+                w.push(c.weight);
+            }
+        }
+        let accepted = rows.len();
+        for (v, q) in &lm {
+            rows.push(*v);
+            y.push(*q);
+            w.push(options.landmark_weight);
+        }
+        let inv = pose.inverse();
+        let y_model: Vec<Point3<f64>> = y.iter().map(|p| inv.apply(p)).collect();
+        let post = posterior(&design, &rows, &y_model, &w, sigma / pose.scale)?;
+        alpha.clone_from(&post.alpha);
+        let fitted = design.instance(&alpha);
+        let src: Vec<Point3<f64>> = rows.iter().map(|&v| fitted[v]).collect();
+        if let Ok(t) = umeyama(&src, &y, Some(&w), true) {
+            pose = t;
+        }
+        if options.fit.noise_sd.is_none() && accepted > 0 {
+            let (sw, swr) = (0..accepted).fold((0.0, 0.0), |(a, b), r| {
+                (
+                    a + w[r],
+                    b + w[r] * (pose.apply(&fitted[rows[r]]) - y[r]).norm_squared(),
+                )
+            });
+            let estimate = (swr / (3.0 * sw - post.dof).max(1.0)).sqrt();
+            if estimate.is_finite() && estimate > 0.0 {
+                sigma = estimate;
+            }
+        }
+        last = Some((post, rows[..accepted].to_vec(), w, y));
+        previous = Some(corr);
+    }
+    let (post, corresponded, w, y) = last.expect("at least one iteration");
+    let fitted = design.instance(&post.alpha);
+    let positions: Vec<Point3<f64>> = fitted.iter().map(|p| pose.apply(p)).collect();
+    let m = corresponded.len().max(1) as f64;
+    let rms = (corresponded
+        .iter()
+        .zip(&y)
+        .map(|(&v, q)| (positions[v] - q).norm_squared())
+        .sum::<f64>()
+        / m)
+        .sqrt();
+    let k = design.k();
+    Ok(ScanFit {
+        fit: ModelFit {
+            coefficients: design.coefficients(&post.alpha),
+            pose,
+            vertex_sd: vertex_sd(&design, &post.covariance, pose.scale)?,
+            positions,
+            noise_sd: sigma,
+            weights: w,
+            rms_residual: rms,
+            covariance: (0..k * k).map(|i| post.covariance[(i / k, i % k)]).collect(),
+        },
+        corresponded: corresponded.into_iter().map(|v| v as u32).collect(),
+    })
+}

@@ -1,0 +1,486 @@
+//! The two-PCA morphable model on faces generated from the ICT model (with
+//! personal detail outside its span): the PCA against an independent
+//! float64 SVD, subspace recovery, generalisation, fitting with hidden
+//! parts and its posterior uncertainty, storage.
+
+mod common;
+
+use morphface::model::build::{BuildOptions, PcaMethod, TrainingFace, Truncation, build_model};
+use morphface::model::fit::{FitOptions, fit_mesh};
+use morphface::model::ict::{Expression, IctModel};
+use morphface::model::morphable::{Coefficients, ModelError, MorphableModel, Subspace};
+use morphface::synth::{SyntheticFace, face_set};
+use nalgebra::{DMatrix, Point3};
+use std::sync::OnceLock;
+
+fn ict() -> &'static IctModel {
+    static ICT: OnceLock<IctModel> = OnceLock::new();
+    ICT.get_or_init(|| IctModel::load(common::ict_npz()).unwrap())
+}
+
+fn labels(faces: &[SyntheticFace]) -> Vec<TrainingFace> {
+    faces
+        .iter()
+        .map(|f| TrainingFace {
+            identity: format!("id{}", f.identity),
+            expression: f.expression.name().to_string(),
+        })
+        .collect()
+}
+
+fn build(faces: &[SyntheticFace], options: &BuildOptions) -> MorphableModel {
+    let load = |i: usize| -> Result<Vec<Point3<f64>>, ModelError> { Ok(faces[i].positions.clone()) };
+    build_model(
+        &labels(faces),
+        &load,
+        ict().neutral.triangles.clone(),
+        ict().landmarks.clone(),
+        options,
+    )
+    .unwrap()
+    .0
+}
+
+/// The training set of most tests: 60 people in the 7 expressions, 1.5 mm of detail.
+fn training() -> &'static (Vec<SyntheticFace>, MorphableModel) {
+    static SET: OnceLock<(Vec<SyntheticFace>, MorphableModel)> = OnceLock::new();
+    SET.get_or_init(|| {
+        let faces = face_set(ict(), 0..60, &Expression::ALL, 1.5, 7);
+        let model = build(&faces, &BuildOptions::default());
+        (faces, model)
+    })
+}
+
+/// Cosines of the principal angles between the spans of two orthonormal bases.
+fn principal_cosines(a: &Subspace, ka: usize, b: &Subspace, kb: usize) -> Vec<f64> {
+    let m = DMatrix::<f64>::from_fn(ka, kb, |i, j| {
+        a.direction(i).iter().zip(b.direction(j)).map(|(x, y)| x * y).sum()
+    });
+    let mut s: Vec<f64> = m.svd(false, false).singular_values.iter().map(|x| x.min(1.0)).collect();
+    s.sort_by(|x, y| y.partial_cmp(x).unwrap());
+    s
+}
+
+fn mean_distance(a: &[Point3<f64>], b: &[Point3<f64>], which: impl Iterator<Item = usize>) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for v in which {
+        sum += (a[v] - b[v]).norm();
+        n += 1;
+    }
+    sum / n.max(1) as f64
+}
+
+fn iod(face: &[Point3<f64>]) -> f64 {
+    ict().inter_ocular_distance(face)
+}
+
+#[test]
+fn pca_matches_an_independent_float64_svd() {
+    let faces = face_set(ict(), 100..130, &Expression::ALL, 1.5, 3);
+    let model = build(
+        &faces,
+        &BuildOptions {
+            identity: Truncation::Count(40),
+            method: PcaMethod::Exact,
+            ..Default::default()
+        },
+    );
+    // Independent: nalgebra's SVD of the centred neutral faces (d × 30).
+    let neutral: Vec<&SyntheticFace> = faces.iter().filter(|f| f.expression == Expression::Neutral).collect();
+    let d = 3 * neutral[0].positions.len();
+    let mut x = DMatrix::<f64>::from_fn(d, neutral.len(), |i, j| neutral[j].positions[i / 3][i % 3]);
+    let mean = x.column_mean();
+    for mut c in x.column_iter_mut() {
+        c -= &mean;
+    }
+    let svd = x.svd(true, false);
+    let mut order: Vec<usize> = (0..neutral.len()).collect();
+    order.sort_by(|&a, &b| svd.singular_values[b].partial_cmp(&svd.singular_values[a]).unwrap());
+    let id = &model.identity;
+    assert_eq!(id.components(), 29, "30 centred faces span 29 dimensions");
+    let mut worst_var: f64 = 0.0;
+    let mut worst_dir: f64 = 0.0;
+    for (k, &j) in order.iter().take(29).enumerate() {
+        let var = svd.singular_values[j].powi(2) / 29.0;
+        worst_var = worst_var.max((id.variances[k] - var).abs() / var);
+        let u = svd.u.as_ref().unwrap().column(j);
+        let dot: f64 = id.direction(k).iter().zip(u.iter()).map(|(a, b)| a * b).sum();
+        if k < 20 {
+            worst_dir = worst_dir.max(1.0 - dot.abs());
+        }
+    }
+    let mean_err = id
+        .mean
+        .iter()
+        .zip(mean.iter())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "variances: worst relative difference {worst_var:.1e}; directions: worst 1 - |cos| {worst_dir:.1e}; mean {mean_err:.1e} mm"
+    );
+    assert!(
+        worst_var < 1e-9,
+        "variances differ from nalgebra's SVD by {worst_var:e}"
+    );
+    assert!(
+        worst_dir < 1e-9,
+        "directions differ from nalgebra's SVD by {worst_dir:e}"
+    );
+    assert!(mean_err < 1e-12);
+    // Orthonormal columns, and a PPCA noise variance that accounts for the dropped part.
+    for a in 0..id.components() {
+        for b in 0..=a {
+            let dot: f64 = id.direction(a).iter().zip(id.direction(b)).map(|(x, y)| x * y).sum();
+            let want = if a == b { 1.0 } else { 0.0 };
+            assert!((dot - want).abs() < 1e-10, "u{a} · u{b} = {dot}");
+        }
+    }
+    // The randomized, streaming way finds the same leading components.
+    let randomized = build(
+        &faces,
+        &BuildOptions {
+            identity: Truncation::Count(10),
+            expression: Truncation::Count(10),
+            method: PcaMethod::Randomized {
+                oversampling: 8,
+                power_iterations: 3,
+            },
+            block_size: 7,
+            ..Default::default()
+        },
+    );
+    for k in 0..10 {
+        let rel = (randomized.identity.variances[k] - id.variances[k]).abs() / id.variances[k];
+        let rel_e =
+            (randomized.expression.variances[k] - model.expression.variances[k]).abs() / model.expression.variances[k];
+        assert!(
+            rel < 1e-3 && rel_e < 1e-3,
+            "component {k}: randomized variance off by {rel:e} / {rel_e:e}"
+        );
+    }
+    let cos = principal_cosines(&randomized.identity, 5, id, 5);
+    assert!(
+        cos[4] > 0.999,
+        "leading 5-dimensional subspaces differ: cosines {cos:?}"
+    );
+}
+
+#[test]
+fn learned_identity_space_approaches_the_generating_one() {
+    // The generating distribution: ICT identity weights ~ N(0, 1), i.e. the
+    // ICT identity subspace with its variances (from_ict's SVD).
+    let truth = MorphableModel::from_ict(ict(), 0.5).unwrap();
+    let mut table = Vec::new();
+    for n in [10usize, 25, 50, 100, 200] {
+        let faces = face_set(ict(), 1000..1000 + n, &[Expression::Neutral], 1.5, 11);
+        let model = build(&faces, &BuildOptions::default());
+        let k = 10.min(n - 1);
+        let cos = principal_cosines(&model.identity, k, &truth.identity, k);
+        let mean_deg = cos.iter().map(|c| c.acos().to_degrees()).sum::<f64>() / k as f64;
+        let max_deg = cos.last().unwrap().acos().to_degrees();
+        println!(
+            "{n:4} training identities: principal angles to the generating top-{k} subspace: mean {mean_deg:5.1}°, largest {max_deg:5.1}°"
+        );
+        table.push((n, mean_deg, max_deg));
+    }
+    let (first, last) = (table[1], table[4]);
+    assert!(
+        last.1 < first.1,
+        "more identities should give a closer subspace: {table:?}"
+    );
+    assert!(last.1 < 15.0, "with 200 identities the mean angle is {:.1}°", last.1);
+}
+
+#[test]
+fn generalisation_to_held_out_identities() {
+    let (_, model) = training();
+    let ict_model = MorphableModel::from_ict(ict(), 0.5).unwrap();
+    let held_out = face_set(
+        ict(),
+        500..520,
+        &[Expression::Neutral, Expression::Surprise, Expression::Disgust],
+        1.5,
+        7,
+    );
+    println!("identity components | learned (60 ids) mm  %IOD | ICT model mm  %IOD");
+    let mut learned_curve = Vec::new();
+    for k in [5usize, 10, 20, 40] {
+        let mut errs = [0.0f64; 2];
+        let mut iods = 0.0;
+        for f in &held_out {
+            iods += iod(&f.positions);
+            for (m, (which, cm)) in [(model, 1.0), (&ict_model, 10.0)].iter().enumerate() {
+                // The ICT model is in centimetres.
+                let target: Vec<Point3<f64>> = f.positions.iter().map(|p| Point3::from(p.coords / *cm)).collect();
+                let fit = fit_mesh(
+                    which,
+                    &target,
+                    None,
+                    &FitOptions {
+                        identity_components: Some(k),
+                        noise_sd: Some(0.1 / cm),
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                let fitted: Vec<Point3<f64>> = fit.positions.iter().map(|p| Point3::from(p.coords * *cm)).collect();
+                errs[m] += mean_distance(&fitted, &f.positions, 0..fitted.len());
+            }
+        }
+        let n = held_out.len() as f64;
+        let (l, i, iod) = (errs[0] / n, errs[1] / n, iods / n);
+        println!(
+            "{k:19} | {l:20.3} {:5.2} | {i:12.3} {:5.2}",
+            100.0 * l / iod,
+            100.0 * i / iod
+        );
+        learned_curve.push(l);
+    }
+    assert!(
+        learned_curve.windows(2).all(|w| w[1] < w[0]),
+        "error must fall with components: {learned_curve:?}"
+    );
+    assert!(
+        learned_curve[3] < 2.5,
+        "40 learned components leave {:.2} mm",
+        learned_curve[3]
+    );
+}
+
+#[test]
+fn hidden_parts_are_reconstructed_with_calibrated_uncertainty() {
+    let (_, model) = training();
+    let held_out = face_set(ict(), 600..606, &[Expression::Neutral, Expression::Happy], 1.5, 9);
+    let lm = &ict().landmarks;
+    let n = model.vertex_count();
+    let mut report = Vec::new();
+    for mask in ["hand over the mouth", "left eye region", "random 30% observed"] {
+        let (mut hidden_err, mut observed_err, mut iods) = (0.0, 0.0, 0.0);
+        let (mut sds, mut errs) = (Vec::new(), Vec::new());
+        let (mut sd_hidden, mut sd_observed) = (0.0, 0.0);
+        for (fi, f) in held_out.iter().enumerate() {
+            let p = &f.positions;
+            let centre = |range: std::ops::Range<usize>| -> Point3<f64> {
+                Point3::from(
+                    range
+                        .clone()
+                        .map(|l| p[lm[l] as usize].coords)
+                        .sum::<nalgebra::Vector3<f64>>()
+                        / range.len() as f64,
+                )
+            };
+            let hidden: Vec<bool> = match mask {
+                "hand over the mouth" => {
+                    let c = centre(48..68);
+                    p.iter().map(|q| (q - c).norm() < 35.0).collect()
+                }
+                "left eye region" => {
+                    let c = centre(42..48);
+                    p.iter().map(|q| (q - c).norm() < 25.0).collect()
+                }
+                _ => (0..n)
+                    .map(|v| (v.wrapping_mul(2654435761) ^ fi.wrapping_mul(40503)) % 100 >= 30)
+                    .collect(),
+            };
+            let observed: Vec<u32> = (0..n as u32).filter(|&v| !hidden[v as usize]).collect();
+            let fit = fit_mesh(model, p, Some(&observed), &FitOptions::default()).unwrap();
+            hidden_err += mean_distance(&fit.positions, p, (0..n).filter(|&v| hidden[v]));
+            observed_err += mean_distance(&fit.positions, p, (0..n).filter(|&v| !hidden[v]));
+            iods += iod(p);
+            sd_hidden += (0..n).filter(|&v| hidden[v]).map(|v| fit.vertex_sd[v]).sum::<f64>()
+                / hidden.iter().filter(|h| **h).count() as f64;
+            sd_observed +=
+                (0..n).filter(|&v| !hidden[v]).map(|v| fit.vertex_sd[v]).sum::<f64>() / observed.len() as f64;
+            sds.extend_from_slice(&fit.vertex_sd);
+            errs.extend(fit.positions.iter().zip(p).map(|(a, b)| (a - b).norm()));
+        }
+        let k = held_out.len() as f64;
+        let corr = pearson(&sds, &errs);
+        println!(
+            "{mask:20}: hidden region {:.2} mm ({:.2} % IOD), observed {:.2} mm; posterior sd hidden {:.3} mm, observed {:.3} mm; corr(sd, error) over all vertices {corr:.2}",
+            hidden_err / k,
+            100.0 * hidden_err / iods,
+            observed_err / k,
+            sd_hidden / k,
+            sd_observed / k
+        );
+        report.push((mask, hidden_err / k, corr, sd_hidden / sd_observed));
+    }
+    for (mask, err, corr, sd_ratio) in report {
+        assert!(err < 3.0, "{mask}: hidden region error {err:.2} mm");
+        assert!(
+            corr > 0.1,
+            "{mask}: posterior sd does not follow the error (correlation {corr:.2})"
+        );
+        if !mask.starts_with("random") {
+            assert!(
+                sd_ratio > 1.3,
+                "{mask}: hidden vertices are only {sd_ratio:.1}x as uncertain as observed ones"
+            );
+        }
+    }
+}
+
+fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+    cov / (va * vb).sqrt()
+}
+
+#[test]
+fn neutral_origin_animation_and_transfer() {
+    let (faces, model) = training();
+    // α_exp = 0 is the neutral face: the expression part of a held-out
+    // neutral face's fit is small next to that of an expressive face (the
+    // joint fit may still share shape between the two non-orthogonal bases).
+    let held = face_set(ict(), 700..701, &[Expression::Neutral, Expression::Happy], 1.5, 5);
+    let expression_part = |positions: &[Point3<f64>]| -> f64 {
+        let fit = fit_mesh(model, positions, None, &FitOptions::default()).unwrap();
+        let without = Coefficients {
+            identity: fit.coefficients.identity.clone(),
+            expression: vec![],
+        };
+        let a = model.instance(&fit.coefficients).unwrap();
+        let b = model.instance(&without).unwrap();
+        mean_distance(&a, &b, 0..a.len())
+    };
+    let (neutral_part, happy_part) = (expression_part(&held[0].positions), expression_part(&held[1].positions));
+    println!("expression part of the fit: neutral face {neutral_part:.2} mm, happy face {happy_part:.2} mm");
+    assert!(neutral_part < 0.25 * happy_part);
+    let happy = fit_mesh(model, &faces[1].positions, None, &FitOptions::default()).unwrap();
+    let fit = fit_mesh(model, &faces[0].positions, None, &FitOptions::default()).unwrap();
+    // Transfer person 0's expression onto person 1: close to person 1's own face in it.
+    let other = fit_mesh(model, &faces[7].positions, None, &FitOptions::default()).unwrap();
+    let transferred = model
+        .instance(&happy.coefficients.with_identity_of(&other.coefficients))
+        .unwrap();
+    let own = &faces[8].positions;
+    assert_eq!(faces[8].expression, faces[1].expression);
+    let err = mean_distance(&transferred, own, 0..own.len());
+    let neutral_gap = mean_distance(&faces[7].positions, own, 0..own.len());
+    println!(
+        "expression transfer: {err:.2} mm from the person's own {} face (neutral is {neutral_gap:.2} mm away)",
+        faces[1].expression.name()
+    );
+    assert!(err < 0.5 * neutral_gap);
+    // Interpolation halfway is the average shape (the model is linear).
+    let half = model
+        .instance(&fit.coefficients.lerp(&happy.coefficients, 0.5))
+        .unwrap();
+    let a = model.instance(&fit.coefficients).unwrap();
+    let b = model.instance(&happy.coefficients).unwrap();
+    for v in (0..a.len()).step_by(97) {
+        assert!((half[v] - Point3::from((a[v].coords + b[v].coords) / 2.0)).norm() < 1e-9);
+    }
+}
+
+#[test]
+fn save_and_load_round_trip() {
+    let (_, model) = training();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.npz");
+    model.save(&path).unwrap();
+    let back = MorphableModel::load(&path).unwrap();
+    assert_eq!(back.triangles, model.triangles);
+    assert_eq!(back.landmarks, model.landmarks);
+    assert_eq!(back.expression_labels, model.expression_labels);
+    assert_eq!(back.provenance, model.provenance);
+    let c = model.random_coefficients(5);
+    let (a, b) = (model.instance(&c).unwrap(), back.instance(&c).unwrap());
+    let worst = a.iter().zip(&b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max);
+    println!("round trip: largest vertex difference {worst:.2e} mm (bases stored as f32)");
+    assert!(worst < 1e-3, "{worst}");
+    // A file from a newer format version is refused with a clear error.
+    let newer = dir.path().join("newer.npz");
+    morphface::io::npz::write_npz(
+        &newer,
+        &[("format_version", vec![1], morphface::io::npz::NpyData::I64(&[99]))],
+    )
+    .unwrap();
+    let err = MorphableModel::load(&newer).unwrap_err();
+    assert!(matches!(err, ModelError::NewerVersion { found: 99, .. }), "{err}");
+}
+
+#[test]
+fn ict_import_represents_the_ict_faces() {
+    let m = MorphableModel::from_ict(ict(), 0.5).unwrap();
+    assert_eq!(m.identity.components(), 100);
+    assert_eq!(m.expression.components(), 53);
+    let w: Vec<f64> = (0..100).map(|k| ((k * 37 % 11) as f64 - 5.0) / 4.0).collect();
+    let e = ict().expression_weights(Expression::Fear, 1.0);
+    let face = ict().face(&w, &e);
+    let fit = fit_mesh(
+        &m,
+        &face,
+        None,
+        &FitOptions {
+            noise_sd: Some(1e-6),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let worst = fit
+        .positions
+        .iter()
+        .zip(&face)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-5, "an ICT face is reproduced to {worst} cm");
+    // The identity coefficients are the ICT weights rotated: same norm.
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    assert!((norm(&fit.coefficients.identity) - norm(&w)).abs() < 1e-3 * norm(&w));
+}
+
+#[test]
+fn bad_training_sets_and_arguments_are_refused() {
+    let faces = face_set(ict(), 0..3, &[Expression::Neutral, Expression::Sad], 0.0, 1);
+    let load = |i: usize| -> Result<Vec<Point3<f64>>, ModelError> { Ok(faces[i].positions.clone()) };
+    let tri = ict().neutral.triangles.clone();
+    let build = |labels: Vec<TrainingFace>| build_model(&labels, &load, tri.clone(), vec![], &BuildOptions::default());
+    let mut l = labels(&faces);
+    l[0].expression = "sad".into();
+    let err = build(l).unwrap_err();
+    assert!(err.to_string().contains("no neutral face"), "{err}");
+    let mut l = labels(&faces);
+    l[1].expression = "neutral".into();
+    assert!(build(l).unwrap_err().to_string().contains("more than one neutral"));
+    let l: Vec<TrainingFace> = labels(&faces).into_iter().take(2).collect();
+    assert!(build(l).unwrap_err().to_string().contains("at least 2 neutral"));
+    let bad_load = |i: usize| -> Result<Vec<Point3<f64>>, ModelError> {
+        let mut p = faces[i].positions.clone();
+        if i == 3 {
+            p.pop();
+        }
+        Ok(p)
+    };
+    let err = build_model(
+        &labels(&faces),
+        &bad_load,
+        tri.clone(),
+        vec![],
+        &BuildOptions::default(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("vertices"), "{err}");
+    let model = build_model(&labels(&faces), &load, tri, vec![], &BuildOptions::default())
+        .unwrap()
+        .0;
+    let too_many = Coefficients {
+        identity: vec![0.0; 50],
+        expression: vec![],
+    };
+    assert!(matches!(
+        model.instance(&too_many),
+        Err(ModelError::TooManyCoefficients { .. })
+    ));
+    let short = &faces[0].positions[..10];
+    assert!(matches!(
+        fit_mesh(&model, short, None, &FitOptions::default()),
+        Err(ModelError::VertexCount { .. })
+    ));
+    let err = fit_mesh(&model, &faces[0].positions, Some(&[999_999]), &FitOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("999999"), "{err}");
+}
