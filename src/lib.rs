@@ -20,6 +20,7 @@
 // Index loops read like the formulas they implement (corner k, axis a).
 #![allow(clippy::needless_range_loop)]
 
+pub mod apps;
 pub mod ffi;
 pub mod io;
 pub mod linalg;

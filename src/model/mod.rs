@@ -4,7 +4,10 @@
 //! paper's section 4 with its building, fitting and evaluation.
 
 pub mod build;
+pub mod evaluate;
 pub mod fit;
+#[cfg(feature = "hdf5")]
+pub mod hdf5;
 pub mod ict;
 pub mod morphable;
 pub mod prior;

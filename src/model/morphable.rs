@@ -158,7 +158,7 @@ impl Subspace {
     }
 
     /// Re-orthonormalises the basis (thin QR in f64), keeping each direction's sign.
-    fn orthonormalise(&mut self) -> Result<(), ModelError> {
+    pub(crate) fn orthonormalise(&mut self) -> Result<(), ModelError> {
         let (d, k) = (self.dimension(), self.components());
         if k == 0 {
             return Ok(());

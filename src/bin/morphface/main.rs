@@ -11,6 +11,8 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod model;
+
 #[derive(Parser)]
 #[command(
     name = "morphface",
@@ -151,6 +153,140 @@ enum Command {
         #[arg(long, default_value = "laplacian")]
         method: String,
     },
+    /// Builds the two-PCA morphable model from registered faces: identity
+    /// PCA on the neutral faces, expression PCA on each expressive face's
+    /// offset from its identity's neutral face. The manifest is CSV with the
+    /// header `mesh,identity,expression`, mesh paths relative to the
+    /// manifest, `neutral` marking each identity's neutral face (exactly
+    /// one). All meshes must share the first neutral face's topology. The
+    /// faces stream from disk, so large sets need little memory.
+    ///
+    /// Example: morphface build-model --manifest train.csv --out model.npz --identity-components 40 --expression-components 40
+    BuildModel {
+        #[arg(long)]
+        manifest: PathBuf,
+        /// The model file (.npz, see the library's model documentation).
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 40)]
+        identity_components: usize,
+        #[arg(long, default_value_t = 40)]
+        expression_components: usize,
+        /// Keep the fewest components that retain this fraction of the variance instead of a count.
+        #[arg(long)]
+        retained_variance: Option<f64>,
+        /// auto (exact while the faces fit in 2 GiB), exact, randomized (streaming).
+        #[arg(long, default_value = "auto")]
+        method: String,
+        /// Landmark vertex indices, one per line (default: the ICT template's when the topology is ICT's).
+        #[arg(long)]
+        landmarks: Option<PathBuf>,
+        /// Write the build report as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Print the build report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Fits the model to a mesh in the model's topology (e.g. a registered
+    /// scan) from the observed vertices only, identity and expression
+    /// jointly, and writes the full reconstructed face. `--observed` lists
+    /// the observed vertex indices, one per line (all vertices without it),
+    /// e.g. the `--corresponded` list of `register`.
+    ///
+    /// Example: morphface fit --model model.npz --mesh registered.ply --observed corresponded.txt --out face.ply --report fit.json
+    Fit {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        mesh: PathBuf,
+        #[arg(long)]
+        observed: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Write the coefficients, residual, noise and pose as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Write the posterior standard deviation of every vertex, one per line.
+        #[arg(long)]
+        uncertainty: Option<PathBuf>,
+        /// Also fit a similarity pose (the mesh is in another frame than the model).
+        #[arg(long)]
+        rigid: bool,
+        /// Down-weight outlying vertices (Huber).
+        #[arg(long)]
+        robust: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Reconstructs the occluded parts of a registered face: fits the model
+    /// to the observed vertices and replaces the others with the model,
+    /// blended over a few rings of vertices at the seam.
+    ///
+    /// Example: morphface reconstruct --model model.npz --mesh registered.ply --observed corresponded.txt --out reconstructed.ply
+    Reconstruct {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        mesh: PathBuf,
+        #[arg(long)]
+        observed: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Rings of observed vertices over which registered and model faces are blended.
+        #[arg(long, default_value_t = 4)]
+        blend_rings: usize,
+        #[arg(long)]
+        report: Option<PathBuf>,
+        #[arg(long)]
+        uncertainty: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Writes a model in another format: bfm2017-h5 (the Basel Face Model
+    /// 2017 / statismo HDF5 layout, for Scalismo and statismo) or npz.
+    ///
+    /// Example: morphface export-model --model model.npz --format bfm2017-h5 --out model.h5
+    ExportModel {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        format: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Reads a model from another format into the native one: bfm2017-h5,
+    /// or ict-npz (the ICT face model archive: 100 identity directions and
+    /// its 53 expression shapes, weights taken as N(0, sd²)).
+    ///
+    /// Example: morphface import-model --format ict-npz --in ict_face_only.npz --out ict_model.npz
+    ImportModel {
+        #[arg(long)]
+        format: String,
+        #[arg(long = "in")]
+        input: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Standard deviation given to the ICT blendshape weights.
+        #[arg(long, default_value_t = 0.5)]
+        expression_sd: f64,
+    },
+    /// Model quality from a training manifest (as build-model's): compactness,
+    /// leave-one-identity-out generalisation and specificity, as CSV files in DIR.
+    ///
+    /// Example: morphface evaluate --manifest train.csv --out eval/ --folds 10
+    Evaluate {
+        #[arg(long)]
+        manifest: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Identities left out in turn (spread over the set).
+        #[arg(long, default_value_t = 10)]
+        folds: usize,
+        /// Random samples for specificity.
+        #[arg(long, default_value_t = 100)]
+        samples: usize,
+    },
     /// Converts between mesh formats (by extension). The input may also be an
     /// ICT-style .npz archive, whose neutral face is read.
     ///
@@ -246,6 +382,83 @@ fn main() -> ExitCode {
             },
             seed,
         ),
+        Command::BuildModel {
+            manifest,
+            out,
+            identity_components,
+            expression_components,
+            retained_variance,
+            method,
+            landmarks,
+            report,
+            json,
+        } => model::build(model::BuildArgs {
+            manifest: &manifest,
+            out: &out,
+            identity_components,
+            expression_components,
+            retained_variance,
+            method: &method,
+            landmarks: landmarks.as_deref(),
+            report: report.as_deref(),
+            json,
+        }),
+        Command::Fit {
+            model: m,
+            mesh,
+            observed,
+            out,
+            report,
+            uncertainty,
+            rigid,
+            robust,
+            json,
+        } => model::fit(model::FitArgs {
+            model: &m,
+            mesh: &mesh,
+            observed: observed.as_deref(),
+            out: &out,
+            report: report.as_deref(),
+            uncertainty: uncertainty.as_deref(),
+            rigid,
+            robust,
+            reconstruct_blend_rings: None,
+            json,
+        }),
+        Command::Reconstruct {
+            model: m,
+            mesh,
+            observed,
+            out,
+            blend_rings,
+            report,
+            uncertainty,
+            json,
+        } => model::fit(model::FitArgs {
+            model: &m,
+            mesh: &mesh,
+            observed: Some(&observed),
+            out: &out,
+            report: report.as_deref(),
+            uncertainty: uncertainty.as_deref(),
+            rigid: false,
+            robust: false,
+            reconstruct_blend_rings: Some(blend_rings),
+            json,
+        }),
+        Command::ExportModel { model: m, format, out } => model::export(&m, &format, &out),
+        Command::ImportModel {
+            format,
+            input,
+            out,
+            expression_sd,
+        } => model::import(&format, &input, &out, expression_sd),
+        Command::Evaluate {
+            manifest,
+            out,
+            folds,
+            samples,
+        } => model::evaluate(&manifest, &out, folds, samples),
         Command::Convert {
             input,
             output,

@@ -1,0 +1,386 @@
+//! The model commands: build-model, fit, reconstruct, export-model,
+//! import-model, evaluate.
+
+use super::{Result, load};
+use morphface::io::{self, WriteOptions};
+use morphface::mesh::TriMesh;
+use morphface::model::build::{BuildOptions, PcaMethod, TrainingFace, Truncation, build_model};
+use morphface::model::fit::{FitOptions, ModelFit, fit_mesh};
+use morphface::model::morphable::{ModelError, MorphableModel};
+use nalgebra::Point3;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// A training manifest: CSV with the header `mesh,identity,expression`
+/// (paths relative to the manifest; `neutral` marks each identity's neutral face).
+pub struct Manifest {
+    pub meshes: Vec<PathBuf>,
+    pub faces: Vec<TrainingFace>,
+}
+
+pub fn read_manifest(path: &Path) -> Result<Manifest> {
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let headers = reader
+        .headers()
+        .map_err(|e| format!("{}: {e}", path.display()))?
+        .clone();
+    let column = |name: &str| -> Result<usize> {
+        headers.iter().position(|h| h == name).ok_or_else(|| {
+            format!(
+                "{}: no '{name}' column (the header must be mesh,identity,expression)",
+                path.display()
+            )
+        })
+    };
+    let (m, i, e) = (column("mesh")?, column("identity")?, column("expression")?);
+    let mut manifest = Manifest {
+        meshes: Vec::new(),
+        faces: Vec::new(),
+    };
+    for (line, record) in reader.records().enumerate() {
+        let r = record.map_err(|e| format!("{}: {e}", path.display()))?;
+        let field = |k: usize| r.get(k).unwrap_or("").to_string();
+        let mesh = field(m);
+        if mesh.is_empty() {
+            return Err(format!("{}: row {} has no mesh path", path.display(), line + 2));
+        }
+        manifest.meshes.push(base.join(mesh));
+        manifest.faces.push(TrainingFace {
+            identity: field(i),
+            expression: field(e),
+        });
+    }
+    if manifest.faces.is_empty() {
+        return Err(format!("{}: no faces listed", path.display()));
+    }
+    Ok(manifest)
+}
+
+/// Loads meshes of a manifest, each checked against the first's topology.
+fn mesh_loader(
+    meshes: &[PathBuf],
+    triangles: Vec<[u32; 3]>,
+) -> impl Fn(usize) -> std::result::Result<Vec<Point3<f64>>, ModelError> + Sync + '_ {
+    move |i| {
+        let m = io::read_mesh(&meshes[i]).map_err(ModelError::Io)?;
+        if m.triangles != triangles {
+            return Err(ModelError::Training(format!(
+                "{} does not have the topology of the first neutral face ({} vertices, {} triangles; expected {} triangles, the same ones)",
+                meshes[i].display(),
+                m.vertex_count(),
+                m.triangle_count(),
+                triangles.len()
+            )));
+        }
+        Ok(m.positions)
+    }
+}
+
+fn landmarks_for(vertex_count: usize, path: Option<&Path>) -> Result<Vec<u32>> {
+    match path {
+        Some(p) => morphface::io::landmarks::read_vertex_indices(p).map_err(|e| e.to_string()),
+        None => {
+            let t = morphface::register::Template::default_ict().map_err(|e| e.to_string())?;
+            Ok(if t.mesh.vertex_count() == vertex_count {
+                t.landmarks.clone()
+            } else {
+                Vec::new()
+            })
+        }
+    }
+}
+
+fn write_json(path: Option<&Path>, value: &impl Serialize, print: bool) -> Result<()> {
+    let json = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
+    if let Some(p) = path {
+        io::write_atomically(p, |w| w.write_all(json.as_bytes()).map_err(io::IoError::stream))
+            .map_err(|e| e.to_string())?;
+    }
+    if print {
+        println!("{json}");
+    }
+    Ok(())
+}
+
+pub struct BuildArgs<'a> {
+    pub manifest: &'a Path,
+    pub out: &'a Path,
+    pub identity_components: usize,
+    pub expression_components: usize,
+    pub retained_variance: Option<f64>,
+    pub method: &'a str,
+    pub landmarks: Option<&'a Path>,
+    pub report: Option<&'a Path>,
+    pub json: bool,
+}
+
+pub fn build(a: BuildArgs) -> Result<()> {
+    let manifest = read_manifest(a.manifest)?;
+    let first_neutral = manifest
+        .faces
+        .iter()
+        .position(|f| f.expression == "neutral")
+        .ok_or_else(|| format!("{}: no face is marked neutral", a.manifest.display()))?;
+    let first = load(&manifest.meshes[first_neutral])?;
+    let method = match a.method {
+        "auto" => PcaMethod::Auto,
+        "exact" => PcaMethod::Exact,
+        "randomized" => PcaMethod::Randomized {
+            oversampling: 10,
+            power_iterations: 3,
+        },
+        m => return Err(format!("unknown --method '{m}' (auto, exact, randomized)")),
+    };
+    let truncation = |count: usize| match a.retained_variance {
+        Some(f) => Truncation::Variance(f),
+        None => Truncation::Count(count),
+    };
+    let options = BuildOptions {
+        identity: truncation(a.identity_components),
+        expression: truncation(a.expression_components),
+        method,
+        ..BuildOptions::default()
+    };
+    let landmarks = landmarks_for(first.vertex_count(), a.landmarks)?;
+    let loader = mesh_loader(&manifest.meshes, first.triangles.clone());
+    let (model, report) = build_model(&manifest.faces, &loader, first.triangles.clone(), landmarks, &options)
+        .map_err(|e| format!("building the model: {e}"))?;
+    model.save(a.out).map_err(|e| e.to_string())?;
+    eprintln!(
+        "built {}: {} identities, {} expressive faces -> {} identity ({:.1} % variance) and {} expression components ({:.1} %), {} PCA, {:.2} s",
+        a.out.display(),
+        report.identities,
+        report.expression_samples,
+        report.identity_components,
+        100.0 * report.identity_retained,
+        report.expression_components,
+        100.0 * report.expression_retained,
+        report.method,
+        report.seconds
+    );
+    write_json(a.report, &report, a.json)
+}
+
+pub struct FitArgs<'a> {
+    pub model: &'a Path,
+    pub mesh: &'a Path,
+    pub observed: Option<&'a Path>,
+    pub out: &'a Path,
+    pub report: Option<&'a Path>,
+    pub uncertainty: Option<&'a Path>,
+    pub rigid: bool,
+    pub robust: bool,
+    pub reconstruct_blend_rings: Option<usize>,
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct FitReport<'a> {
+    model: String,
+    mesh: String,
+    observed_vertices: usize,
+    vertices: usize,
+    coefficients: &'a morphface::model::morphable::Coefficients,
+    rms_residual: f64,
+    noise_sd: f64,
+    pose_scale: f64,
+    pose_rotation: [[f64; 3]; 3],
+    pose_translation: [f64; 3],
+    posterior_sd_mean_observed: f64,
+    posterior_sd_mean_unobserved: Option<f64>,
+    seconds: f64,
+}
+
+pub fn fit(a: FitArgs) -> Result<()> {
+    let t = std::time::Instant::now();
+    let model = MorphableModel::load(a.model).map_err(|e| e.to_string())?;
+    let mesh = load(a.mesh)?;
+    if mesh.vertex_count() != model.vertex_count() {
+        return Err(format!(
+            "{} has {} vertices, the model {} (fit takes a mesh in the model's topology, e.g. a registered scan)",
+            a.mesh.display(),
+            mesh.vertex_count(),
+            model.vertex_count()
+        ));
+    }
+    let observed: Option<Vec<u32>> = match a.observed {
+        Some(p) => Some(io::landmarks::read_vertex_indices(p).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    let options = FitOptions {
+        rigid: a.rigid,
+        robust: a.robust,
+        ..FitOptions::default()
+    };
+    let (fit, positions): (ModelFit, Vec<Point3<f64>>) = match a.reconstruct_blend_rings {
+        Some(rings) => {
+            let all: Vec<u32> = (0..mesh.vertex_count() as u32).collect();
+            let r = morphface::apps::reconstruct_occluded(
+                &model,
+                &mesh.positions,
+                observed.as_deref().unwrap_or(&all),
+                rings,
+                &options,
+            )
+            .map_err(|e| format!("reconstruction failed: {e}"))?;
+            (r.fit, r.positions)
+        }
+        None => {
+            let f = fit_mesh(&model, &mesh.positions, observed.as_deref(), &options)
+                .map_err(|e| format!("fit failed: {e}"))?;
+            let p = f.positions.clone();
+            (f, p)
+        }
+    };
+    let out_mesh = TriMesh::new(positions, model.triangles.clone());
+    io::write_mesh(a.out, &out_mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
+    if let Some(p) = a.uncertainty {
+        let text: String = fit.vertex_sd.iter().map(|s| format!("{s}\n")).collect();
+        io::write_atomically(p, |w| w.write_all(text.as_bytes()).map_err(io::IoError::stream))
+            .map_err(|e| e.to_string())?;
+    }
+    let n = model.vertex_count();
+    let mut is_observed = vec![observed.is_none(); n];
+    for &v in observed.iter().flatten() {
+        is_observed[v as usize] = true;
+    }
+    let mean_where = |want: bool| -> Option<f64> {
+        let vals: Vec<f64> = (0..n)
+            .filter(|&v| is_observed[v] == want)
+            .map(|v| fit.vertex_sd[v])
+            .collect();
+        (!vals.is_empty()).then(|| vals.iter().sum::<f64>() / vals.len() as f64)
+    };
+    let r = fit.pose.rotation.matrix();
+    let report = FitReport {
+        model: a.model.display().to_string(),
+        mesh: a.mesh.display().to_string(),
+        observed_vertices: is_observed.iter().filter(|o| **o).count(),
+        vertices: n,
+        coefficients: &fit.coefficients,
+        rms_residual: fit.rms_residual,
+        noise_sd: fit.noise_sd,
+        pose_scale: fit.pose.scale,
+        pose_rotation: [0, 1, 2].map(|i| [0, 1, 2].map(|j| r[(i, j)])),
+        pose_translation: [fit.pose.translation.x, fit.pose.translation.y, fit.pose.translation.z],
+        posterior_sd_mean_observed: mean_where(true).unwrap_or(0.0),
+        posterior_sd_mean_unobserved: mean_where(false),
+        seconds: t.elapsed().as_secs_f64(),
+    };
+    eprintln!(
+        "fitted {} to {} ({} of {} vertices observed): RMS residual {:.4}, noise sd {:.4} -> {}",
+        a.model.display(),
+        a.mesh.display(),
+        report.observed_vertices,
+        n,
+        fit.rms_residual,
+        fit.noise_sd,
+        a.out.display()
+    );
+    write_json(a.report, &report, a.json)
+}
+
+pub fn export(model: &Path, format: &str, out: &Path) -> Result<()> {
+    let m = MorphableModel::load(model).map_err(|e| e.to_string())?;
+    match format {
+        "bfm2017-h5" => export_h5(&m, out),
+        "npz" => m.save(out).map_err(|e| e.to_string()),
+        f => Err(format!("unknown --format '{f}' (bfm2017-h5, npz)")),
+    }?;
+    eprintln!("exported {} -> {} ({format})", model.display(), out.display());
+    Ok(())
+}
+
+#[cfg(feature = "hdf5")]
+fn export_h5(m: &MorphableModel, out: &Path) -> Result<()> {
+    morphface::model::hdf5::export_bfm2017(m, out).map_err(|e| e.to_string())
+}
+
+#[cfg(not(feature = "hdf5"))]
+fn export_h5(_: &MorphableModel, _: &Path) -> Result<()> {
+    Err(NO_HDF5.into())
+}
+
+#[cfg(not(feature = "hdf5"))]
+const NO_HDF5: &str = "this morphface was built without HDF5 support; rebuild with `cargo build --release --features hdf5` (needs libhdf5-dev)";
+
+#[cfg(feature = "hdf5")]
+fn import_h5(input: &Path) -> Result<MorphableModel> {
+    morphface::model::hdf5::import_bfm2017(input).map_err(|e| e.to_string())
+}
+
+#[cfg(not(feature = "hdf5"))]
+fn import_h5(_: &Path) -> Result<MorphableModel> {
+    Err(NO_HDF5.into())
+}
+
+pub fn import(format: &str, input: &Path, out: &Path, expression_sd: f64) -> Result<()> {
+    let m = match format {
+        "bfm2017-h5" => import_h5(input)?,
+        "ict-npz" => {
+            let ict = morphface::model::ict::IctModel::load(input).map_err(|e| e.to_string())?;
+            MorphableModel::from_ict(&ict, expression_sd).map_err(|e| e.to_string())?
+        }
+        f => return Err(format!("unknown --format '{f}' (bfm2017-h5, ict-npz)")),
+    };
+    m.save(out).map_err(|e| e.to_string())?;
+    eprintln!(
+        "imported {} ({format}) -> {}: {} vertices, {} identity and {} expression components",
+        input.display(),
+        out.display(),
+        m.vertex_count(),
+        m.identity.components(),
+        m.expression.components()
+    );
+    Ok(())
+}
+
+pub fn evaluate(manifest_path: &Path, out: &Path, folds: usize, samples: usize) -> Result<()> {
+    use morphface::model::evaluate::{compactness, generalisation, specificity, write_curve_csv};
+    let manifest = read_manifest(manifest_path)?;
+    let first_neutral = manifest
+        .faces
+        .iter()
+        .position(|f| f.expression == "neutral")
+        .ok_or_else(|| format!("{}: no face is marked neutral", manifest_path.display()))?;
+    let first = load(&manifest.meshes[first_neutral])?;
+    let loader = mesh_loader(&manifest.meshes, first.triangles.clone());
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let options = BuildOptions::default();
+    let (model, _) = build_model(&manifest.faces, &loader, first.triangles.clone(), Vec::new(), &options)
+        .map_err(|e| format!("building the model: {e}"))?;
+    let err = |e: ModelError| e.to_string();
+    write_curve_csv(&out.join("compactness_identity.csv"), &compactness(&model.identity)).map_err(err)?;
+    write_curve_csv(&out.join("compactness_expression.csv"), &compactness(&model.expression)).map_err(err)?;
+    let max = model.identity.components().max(1);
+    let counts: Vec<usize> = [1, 2, 5, 10, 20, 30, 40, 60, 80]
+        .into_iter()
+        .filter(|&k| k < max)
+        .chain([max])
+        .collect();
+    let g = generalisation(&manifest.faces, &loader, &first.triangles, &counts, folds, &options).map_err(err)?;
+    write_curve_csv(&out.join("generalisation.csv"), &g).map_err(err)?;
+    let neutrals: Vec<Vec<Point3<f64>>> = manifest
+        .faces
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.expression == "neutral")
+        .map(|(i, _)| loader(i))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(err)?;
+    let s = specificity(&model, &neutrals, &counts, samples, 1).map_err(err)?;
+    write_curve_csv(&out.join("specificity.csv"), &s).map_err(err)?;
+    for (name, c) in [("generalisation", &g), ("specificity", &s)] {
+        let line: Vec<String> = c.iter().map(|p| format!("{}: {:.3}", p.components, p.mean)).collect();
+        eprintln!("{name} (components: mean vertex error): {}", line.join(", "));
+    }
+    eprintln!(
+        "wrote compactness, generalisation and specificity CSVs to {}",
+        out.display()
+    );
+    Ok(())
+}
