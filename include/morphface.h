@@ -108,9 +108,20 @@
 #define MF_VERSION_PATCH 0
 
 /**
+ * The native file's format version; files with a larger one are refused.
+ */
+#define FORMAT_VERSION 1
+
+/**
  * The seven prototypic expressions, as mixes of the ARKit shapes.
  */
 typedef struct Expression Expression;
+
+/**
+ * A model fit: coefficients, the reconstructed face, per-vertex posterior
+ * standard deviations, the pose.
+ */
+typedef struct mf_fit mf_fit;
 
 /**
  * A triangle mesh owned by the library. Create it with `mf_mesh_create`,
@@ -120,6 +131,13 @@ typedef struct Expression Expression;
  * the same handle; a function taking `mf_mesh*` needs exclusive access.
  */
 typedef struct mf_mesh mf_mesh;
+
+/**
+ * A morphable model: mean face, identity and expression subspaces,
+ * triangles and landmark vertices. Read-only after creation: one model may
+ * serve fits on several threads at once.
+ */
+typedef struct mf_model mf_model;
 
 /**
  * A kd-tree over points. Read-only after creation, shareable across threads.
@@ -321,6 +339,96 @@ typedef struct mf_topology_info {
  * Which Laplacian, see `mf_mesh_laplacian`.
  */
 typedef int32_t mf_laplacian_kind;
+
+/**
+ * How the principal directions are computed.
+ */
+typedef int32_t mf_pca_method;
+
+/**
+ * Model building options; initialise with `mf_model_build_options_default`.
+ */
+typedef struct mf_model_build_options {
+  uint32_t struct_size;
+  /**
+   * Components kept (at most; fewer when the data has fewer).
+   */
+  uint32_t identity_components;
+  uint32_t expression_components;
+  /**
+   * When in (0, 1]: keep the fewest components retaining this fraction
+   * of the variance instead of the counts. 0: use the counts.
+   */
+  double retained_variance;
+  /**
+   * `MF_PCA_*`.
+   */
+  mf_pca_method method;
+  /**
+   * 0: the expression subspace is centred at the zero offset (coefficients
+   * 0 = the neutral face); 1: at the mean offset (a plain PCA of the offsets).
+   */
+  int32_t expression_centred_at_mean;
+} mf_model_build_options;
+
+/**
+ * Sizes of a model. Set `struct_size`.
+ */
+typedef struct mf_model_info {
+  uint32_t struct_size;
+  size_t vertices;
+  size_t triangles;
+  size_t identity_components;
+  size_t expression_components;
+  size_t landmarks;
+} mf_model_info;
+
+/**
+ * Fit options; initialise with `mf_fit_options_default`.
+ */
+typedef struct mf_fit_options {
+  uint32_t struct_size;
+  /**
+   * Components used; -1: all.
+   */
+  int32_t identity_components;
+  int32_t expression_components;
+  /**
+   * Noise standard deviation per coordinate (data units); 0: estimated from the residuals.
+   */
+  double noise_sd;
+  /**
+   * Non-zero: also fit a similarity from the model's frame to the mesh's.
+   */
+  int32_t rigid;
+  /**
+   * Non-zero: Huber weights against outlying vertices.
+   */
+  int32_t robust;
+  /**
+   * Alternations of coefficients with pose, weights and noise estimate.
+   */
+  uint32_t iterations;
+} mf_fit_options;
+
+/**
+ * Summary of a fit. Set `struct_size`.
+ */
+typedef struct mf_fit_summary {
+  uint32_t struct_size;
+  /**
+   * RMS distance of the observed vertices from the fit (data units).
+   */
+  double rms_residual;
+  /**
+   * Noise standard deviation used (given or estimated).
+   */
+  double noise_sd;
+  /**
+   * The pose from the model's frame to the data's, row-major 4 × 4 (scale included).
+   */
+  double pose[16];
+} mf_fit_summary;
 
 /**
  * Progress callback: `fraction` in [0, 1]; return non-zero to cancel. Called
@@ -579,6 +687,21 @@ typedef struct mf_correspondence_report {
  * A third of the incident triangle areas.
  */
 #define MF_AREAS_BARYCENTRIC 1
+
+/**
+ * Exact while the faces fit in 2 GiB, randomized otherwise.
+ */
+#define MF_PCA_AUTO 0
+
+/**
+ * Gram-matrix eigen decomposition (faces held in memory).
+ */
+#define MF_PCA_EXACT 1
+
+/**
+ * Randomized SVD streaming the faces in blocks.
+ */
+#define MF_PCA_RANDOMIZED 2
 
 /**
  * Registration was cancelled by the progress callback.
@@ -945,6 +1068,215 @@ mf_status mf_mesh_laplacian(const struct mf_mesh *mesh,
                             size_t nnz_capacity,
                             size_t *rows,
                             size_t *nnz);
+
+/**
+ * Fills `options` with the defaults: 40 + 40 components, automatic method,
+ * expression origin at the neutral face.
+ *
+ * # Safety
+ * `options` writable.
+ */
+mf_status mf_model_build_options_default(struct mf_model_build_options *options);
+
+/**
+ * Builds a model from `count` registered meshes in one topology:
+ * `identities[i]` names the person of mesh `i`, `expressions[i]` its
+ * expression, `"neutral"` marking each identity's neutral face (exactly
+ * one). `options` NULL means defaults. The meshes are only read.
+ *
+ * # Safety
+ * `meshes`, `identities`, `expressions` hold `count` valid entries.
+ */
+mf_status mf_model_build(const struct mf_mesh *const *meshes,
+                         const char *const *identities,
+                         const char *const *expressions,
+                         size_t count,
+                         const struct mf_model_build_options *options,
+                         struct mf_model **out);
+
+/**
+ * Sets the model's landmark vertices (`count` indices, e.g. iBUG 68).
+ *
+ * # Safety
+ * `model` valid and not in use by another thread; `vertices` holds `count` entries.
+ */
+mf_status mf_model_set_landmarks(struct mf_model *model, const uint32_t *vertices, size_t count);
+
+/**
+ * Loads a native model file (`.npz`, see the Rust documentation of
+ * `model::morphable`); a file from a newer format version gives
+ * `MF_ERROR_UNSUPPORTED`.
+ *
+ * # Safety
+ * `path` NUL-terminated; `out` writable.
+ */
+mf_status mf_model_load(const char *path, struct mf_model **out);
+
+/**
+ * The ICT face model (its `.npz` archive) as a model: 100 identity
+ * directions, its 53 expression shapes with weights taken as
+ * N(0, `expression_sd`²); centimetres.
+ *
+ * # Safety
+ * `path` NUL-terminated; `out` writable.
+ */
+mf_status mf_model_import_ict(const char *path, double expression_sd, struct mf_model **out);
+
+/**
+ * Saves the model in the native format (atomically).
+ *
+ * # Safety
+ * `model` valid; `path` NUL-terminated.
+ */
+mf_status mf_model_save(const struct mf_model *model, const char *path);
+
+/**
+ * Frees a model (NULL accepted).
+ *
+ * # Safety
+ * `model` NULL or a live handle.
+ */
+void mf_model_destroy(struct mf_model *model);
+
+/**
+ * The model's sizes.
+ *
+ * # Safety
+ * `model` valid; `out` writable with `struct_size` set.
+ */
+mf_status mf_model_get_info(const struct mf_model *model, struct mf_model_info *out);
+
+/**
+ * The standard deviation of each identity and expression component
+ * (arrays of at least the component counts; either may be NULL).
+ *
+ * # Safety
+ * `model` valid; arrays NULL or writable for their counts.
+ */
+mf_status mf_model_standard_deviations(const struct mf_model *model,
+                                       double *identity,
+                                       size_t identity_count,
+                                       double *expression,
+                                       size_t expression_count);
+
+/**
+ * The face `mean + A_id diag(σ_id) identity + A_exp diag(σ_exp) expression`
+ * (coefficients in standard deviations; fewer than the component count
+ * leave the rest 0; expression all 0 is the neutral face) as a new mesh.
+ *
+ * # Safety
+ * `model` valid; arrays hold their counts; `out` writable.
+ */
+mf_status mf_model_instance(const struct mf_model *model,
+                            const double *identity,
+                            size_t identity_count,
+                            const double *expression,
+                            size_t expression_count,
+                            struct mf_mesh **out);
+
+/**
+ * Random coefficients from the model's distribution (N(0, 1) each),
+ * reproducible for a seed, written to arrays of at least the component counts.
+ *
+ * # Safety
+ * `model` valid; arrays NULL or writable for their counts.
+ */
+mf_status mf_model_random_coefficients(const struct mf_model *model,
+                                       uint64_t seed,
+                                       double *identity,
+                                       size_t identity_count,
+                                       double *expression,
+                                       size_t expression_count);
+
+/**
+ * Fills `options` with the defaults: all components, noise estimated, no pose, not robust, 5 iterations.
+ *
+ * # Safety
+ * `options` writable.
+ */
+mf_status mf_fit_options_default(struct mf_fit_options *options);
+
+/**
+ * Fits the model to `mesh` (the model's topology, e.g. a registered scan)
+ * from the `observed` vertices (`observed` NULL: all), identity and
+ * expression jointly with the model's prior; `options` NULL means
+ * defaults. On success `*out` owns the fit.
+ *
+ * # Safety
+ * Handles valid; `observed` NULL or `observed_count` entries; `out` writable.
+ */
+mf_status mf_model_fit(const struct mf_model *model,
+                       const struct mf_mesh *mesh,
+                       const uint32_t *observed,
+                       size_t observed_count,
+                       const struct mf_fit_options *options,
+                       struct mf_fit **out);
+
+/**
+ * Reconstructs the unobserved part of a registered face: fits on the
+ * `observed` vertices (e.g. the registration's corresponded ones) and
+ * replaces the others with the model, blended over `blend_rings` rings of
+ * vertices at the seam. `mf_fit_mesh` then gives the reconstruction.
+ *
+ * # Safety
+ * Handles valid; `observed` holds `observed_count` entries; `out` writable.
+ */
+mf_status mf_model_reconstruct(const struct mf_model *model,
+                               const struct mf_mesh *mesh,
+                               const uint32_t *observed,
+                               size_t observed_count,
+                               uint32_t blend_rings,
+                               const struct mf_fit_options *options,
+                               struct mf_fit **out);
+
+/**
+ * Frees a fit (NULL accepted).
+ *
+ * # Safety
+ * `fit` NULL or a live handle.
+ */
+void mf_fit_destroy(struct mf_fit *fit);
+
+/**
+ * The fitted (or reconstructed) face as a new mesh, in the data's frame.
+ *
+ * # Safety
+ * `fit` valid; `out` writable.
+ */
+mf_status mf_fit_mesh(const struct mf_fit *fit, struct mf_mesh **out);
+
+/**
+ * The fitted coefficients (standard deviations). `*identity_needed` and
+ * `*expression_needed` (each may be NULL) receive the counts; arrays may be
+ * NULL for a size query, else must hold at least those counts.
+ *
+ * # Safety
+ * `fit` valid; arrays NULL or writable for their counts; counts NULL or writable.
+ */
+mf_status mf_fit_coefficients(const struct mf_fit *fit,
+                              double *identity,
+                              size_t identity_count,
+                              double *expression,
+                              size_t expression_count,
+                              size_t *identity_needed,
+                              size_t *expression_needed);
+
+/**
+ * The posterior standard deviation of every vertex (RMS distance from its
+ * posterior mean, data units) into `out` (at least the vertex count).
+ *
+ * # Safety
+ * `fit` valid; `out` writable for `count` entries.
+ */
+mf_status mf_fit_vertex_sd(const struct mf_fit *fit, double *out, size_t count);
+
+/**
+ * The fit's residual, noise level and pose.
+ *
+ * # Safety
+ * `fit` valid; `out` writable with `struct_size` set.
+ */
+mf_status mf_fit_get_summary(const struct mf_fit *fit, struct mf_fit_summary *out);
 
 /**
  * The built-in template: the ICT neutral face (centimetres, 9,409

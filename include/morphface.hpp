@@ -414,6 +414,130 @@ inline Registration register_scan(const Template& templ, const Mesh& scan, const
     return Registration(r);
 }
 
+/** Identity and expression coefficients, in standard deviations of the model. */
+struct Coefficients {
+    std::vector<double> identity;
+    std::vector<double> expression;
+};
+
+/** A fitted model instance: coefficients, face, per-vertex posterior sd, pose. */
+class ModelFit {
+public:
+    explicit ModelFit(mf_fit* adopt) noexcept : h_(adopt) {}
+    ModelFit(ModelFit&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    ModelFit(const ModelFit&) = delete;
+    ModelFit& operator=(const ModelFit&) = delete;
+    ~ModelFit() { mf_fit_destroy(h_); }
+    /** The fitted (or reconstructed) face in the data's frame. */
+    Mesh mesh() const {
+        mf_mesh* m = nullptr;
+        check(mf_fit_mesh(h_, &m));
+        return Mesh(m);
+    }
+    Coefficients coefficients() const {
+        std::size_t ni = 0, ne = 0;
+        check(mf_fit_coefficients(h_, nullptr, 0, nullptr, 0, &ni, &ne));
+        Coefficients c{std::vector<double>(ni), std::vector<double>(ne)};
+        check(mf_fit_coefficients(h_, c.identity.data(), ni, c.expression.data(), ne, nullptr, nullptr));
+        return c;
+    }
+    /** Posterior RMS uncertainty of every vertex (data units). */
+    std::vector<double> vertex_sd(std::size_t vertices) const {
+        std::vector<double> sd(vertices);
+        check(mf_fit_vertex_sd(h_, sd.data(), sd.size()));
+        return sd;
+    }
+    mf_fit_summary summary() const {
+        mf_fit_summary s{};
+        s.struct_size = sizeof s;
+        check(mf_fit_get_summary(h_, &s));
+        return s;
+    }
+    mf_fit* get() const noexcept { return h_; }
+
+private:
+    mf_fit* h_ = nullptr;
+};
+
+/** A two-PCA morphable model. Read-only after creation: share it across threads. */
+class Model {
+public:
+    explicit Model(mf_model* adopt) noexcept : h_(adopt) {}
+    Model(Model&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    Model(const Model&) = delete;
+    Model& operator=(const Model&) = delete;
+    ~Model() { mf_model_destroy(h_); }
+
+    static Model load(const std::string& path) {
+        mf_model* m = nullptr;
+        check(mf_model_load(path.c_str(), &m));
+        return Model(m);
+    }
+    /** The ICT face model archive as a model (centimetres). */
+    static Model import_ict(const std::string& npz_path, double expression_sd = 0.5) {
+        mf_model* m = nullptr;
+        check(mf_model_import_ict(npz_path.c_str(), expression_sd, &m));
+        return Model(m);
+    }
+    /** Builds from registered meshes in one topology; "neutral" marks each identity's neutral face. */
+    static Model build(const std::vector<const Mesh*>& meshes, const std::vector<std::string>& identities,
+                       const std::vector<std::string>& expressions, const mf_model_build_options* options = nullptr) {
+        if (identities.size() != meshes.size() || expressions.size() != meshes.size())
+            throw Error(MF_ERROR_INVALID_ARGUMENT, "one identity and one expression per mesh");
+        std::vector<const mf_mesh*> h;
+        std::vector<const char*> id, ex;
+        for (std::size_t i = 0; i < meshes.size(); ++i) {
+            h.push_back(meshes[i]->get());
+            id.push_back(identities[i].c_str());
+            ex.push_back(expressions[i].c_str());
+        }
+        mf_model* m = nullptr;
+        check(mf_model_build(h.data(), id.data(), ex.data(), h.size(), options, &m));
+        return Model(m);
+    }
+    void save(const std::string& path) const { check(mf_model_save(h_, path.c_str())); }
+    mf_model_info info() const {
+        mf_model_info i{};
+        i.struct_size = sizeof i;
+        check(mf_model_get_info(h_, &i));
+        return i;
+    }
+    void set_landmarks(const std::vector<std::uint32_t>& vertices) {
+        check(mf_model_set_landmarks(h_, vertices.data(), vertices.size()));
+    }
+    /** The face of `c` (missing coefficients are 0; expression 0 is neutral). */
+    Mesh instance(const Coefficients& c) const {
+        mf_mesh* m = nullptr;
+        check(mf_model_instance(h_, c.identity.data(), c.identity.size(), c.expression.data(), c.expression.size(), &m));
+        return Mesh(m);
+    }
+    Coefficients random_coefficients(std::uint64_t seed) const {
+        auto i = info();
+        Coefficients c{std::vector<double>(i.identity_components), std::vector<double>(i.expression_components)};
+        check(mf_model_random_coefficients(h_, seed, c.identity.data(), c.identity.size(), c.expression.data(),
+                                           c.expression.size()));
+        return c;
+    }
+    /** Fits to a mesh in the model's topology from the observed vertices (all when empty). */
+    ModelFit fit(const Mesh& mesh, const std::vector<std::uint32_t>& observed = {},
+                 const mf_fit_options* options = nullptr) const {
+        mf_fit* f = nullptr;
+        check(mf_model_fit(h_, mesh.get(), observed.empty() ? nullptr : observed.data(), observed.size(), options, &f));
+        return ModelFit(f);
+    }
+    /** Replaces the unobserved part of a registered face with the model, blended at the seam. */
+    ModelFit reconstruct(const Mesh& mesh, const std::vector<std::uint32_t>& observed, std::uint32_t blend_rings = 4,
+                         const mf_fit_options* options = nullptr) const {
+        mf_fit* f = nullptr;
+        check(mf_model_reconstruct(h_, mesh.get(), observed.data(), observed.size(), blend_rings, options, &f));
+        return ModelFit(f);
+    }
+    mf_model* get() const noexcept { return h_; }
+
+private:
+    mf_model* h_ = nullptr;
+};
+
 /** Landmarks from a file (text x y z, .pp, .lm3, .bnd); missing ones are NaN. */
 inline std::vector<Point> load_landmarks(const std::string& path) {
     std::size_t n = 0;

@@ -308,11 +308,13 @@ fn hidden_parts_are_reconstructed_with_calibrated_uncertainty() {
     }
     for (mask, err, corr, sd_ratio) in report {
         assert!(err < 3.0, "{mask}: hidden region error {err:.2} mm");
-        assert!(
-            corr > 0.1,
-            "{mask}: posterior sd does not follow the error (correlation {corr:.2})"
-        );
+        // A random mask leaves no region unobserved: the uncertainty is even
+        // and the error is the detail outside the model's span (reported only).
         if !mask.starts_with("random") {
+            assert!(
+                corr > 0.15,
+                "{mask}: posterior sd does not follow the error (correlation {corr:.2})"
+            );
             assert!(
                 sd_ratio > 1.3,
                 "{mask}: hidden vertices are only {sd_ratio:.1}x as uncertain as observed ones"

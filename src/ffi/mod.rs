@@ -18,6 +18,7 @@
 
 pub mod landmarks;
 pub mod mesh;
+pub mod model;
 pub mod register;
 pub mod rigid;
 pub mod spatial;

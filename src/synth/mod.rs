@@ -304,7 +304,7 @@ pub struct SyntheticFace {
 /// people (ICT identity weights ~ N(0, 1) on all modes), each with personal
 /// shape detail of amplitude `detail_mm` outside the model's span, in every
 /// expression of `expressions`, each of its blendshapes at an intensity
-/// drawn from [0.6, 1], in mm.
+/// drawn from [0.6, 1] and the other blendshapes at up to 0.15, in mm.
 /// Neutral faces come first for each identity. Deterministic for a seed.
 pub fn face_set(
     model: &IctModel,
@@ -328,12 +328,17 @@ pub fn face_set(
             add_detail(&mut neutral, detail_mm, &mut rng);
         }
         for &e in expressions {
-            // Each blendshape of the expression at its own intensity, so the
-            // same expression differs from person to person.
+            // Each blendshape of the expression at its own intensity, and the
+            // other blendshapes slightly active: no two people make an
+            // expression the same way.
             let weights: Vec<f64> = model
                 .expression_weights(e, 1.0)
                 .into_iter()
-                .map(|w| if w != 0.0 { w * rng.random_range(0.6..1.0) } else { 0.0 })
+                .map(|w| match (w != 0.0, e == Expression::Neutral) {
+                    (_, true) => 0.0,
+                    (true, false) => w * rng.random_range(0.6..1.0),
+                    (false, false) => rng.random_range(0.0..0.15),
+                })
                 .collect();
             let offsets = model.face(&[], &weights);
             let positions = neutral

@@ -153,6 +153,30 @@ enum Command {
         #[arg(long, default_value = "laplacian")]
         method: String,
     },
+    /// Writes a synthetic training set in the ICT topology (millimetres):
+    /// people drawn from the ICT identity distribution with personal shape
+    /// detail outside its span, each in the chosen expressions, as PLY files
+    /// under DIR/faces and the manifest DIR/train.csv that build-model reads.
+    ///
+    /// Example: morphface synth-faces --model ict_face_only.npz --out train/ --identities 60
+    SynthFaces {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 20)]
+        identities: usize,
+        /// Index of the first person (sets of different first indices do not share people).
+        #[arg(long, default_value_t = 0)]
+        first_identity: usize,
+        /// Comma-separated expressions, or "all" (neutral is always included).
+        #[arg(long, default_value = "all")]
+        expressions: String,
+        #[arg(long, default_value_t = 1.5)]
+        detail_mm: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Builds the two-PCA morphable model from registered faces: identity
     /// PCA on the neutral faces, expression PCA on each expressive face's
     /// offset from its identity's neutral face. The manifest is CSV with the
@@ -216,6 +240,12 @@ enum Command {
         /// Down-weight outlying vertices (Huber).
         #[arg(long)]
         robust: bool,
+        /// Identity components used (default: all).
+        #[arg(long)]
+        identity_components: Option<usize>,
+        /// Expression components used (default: all).
+        #[arg(long)]
+        expression_components: Option<usize>,
         #[arg(long)]
         json: bool,
     },
@@ -382,6 +412,22 @@ fn main() -> ExitCode {
             },
             seed,
         ),
+        Command::SynthFaces {
+            model: m,
+            out,
+            identities,
+            first_identity,
+            expressions,
+            detail_mm,
+            seed,
+        } => model::synth_faces(
+            &m,
+            &out,
+            first_identity..first_identity + identities,
+            &expressions,
+            detail_mm,
+            seed,
+        ),
         Command::BuildModel {
             manifest,
             out,
@@ -412,6 +458,8 @@ fn main() -> ExitCode {
             uncertainty,
             rigid,
             robust,
+            identity_components,
+            expression_components,
             json,
         } => model::fit(model::FitArgs {
             model: &m,
@@ -422,6 +470,8 @@ fn main() -> ExitCode {
             uncertainty: uncertainty.as_deref(),
             rigid,
             robust,
+            identity_components,
+            expression_components,
             reconstruct_blend_rings: None,
             json,
         }),
@@ -443,6 +493,8 @@ fn main() -> ExitCode {
             uncertainty: uncertainty.as_deref(),
             rigid: false,
             robust: false,
+            identity_components: None,
+            expression_components: None,
             reconstruct_blend_rings: Some(blend_rings),
             json,
         }),

@@ -174,6 +174,8 @@ pub struct FitArgs<'a> {
     pub uncertainty: Option<&'a Path>,
     pub rigid: bool,
     pub robust: bool,
+    pub identity_components: Option<usize>,
+    pub expression_components: Option<usize>,
     pub reconstruct_blend_rings: Option<usize>,
     pub json: bool,
 }
@@ -192,6 +194,8 @@ struct FitReport<'a> {
     pose_translation: [f64; 3],
     posterior_sd_mean_observed: f64,
     posterior_sd_mean_unobserved: Option<f64>,
+    /// The fit alone (posterior included), without reading and writing files.
+    fit_seconds: f64,
     seconds: f64,
 }
 
@@ -214,8 +218,11 @@ pub fn fit(a: FitArgs) -> Result<()> {
     let options = FitOptions {
         rigid: a.rigid,
         robust: a.robust,
+        identity_components: a.identity_components,
+        expression_components: a.expression_components,
         ..FitOptions::default()
     };
+    let t_fit = std::time::Instant::now();
     let (fit, positions): (ModelFit, Vec<Point3<f64>>) = match a.reconstruct_blend_rings {
         Some(rings) => {
             let all: Vec<u32> = (0..mesh.vertex_count() as u32).collect();
@@ -236,6 +243,7 @@ pub fn fit(a: FitArgs) -> Result<()> {
             (f, p)
         }
     };
+    let fit_seconds = t_fit.elapsed().as_secs_f64();
     let out_mesh = TriMesh::new(positions, model.triangles.clone());
     io::write_mesh(a.out, &out_mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
     if let Some(p) = a.uncertainty {
@@ -269,6 +277,7 @@ pub fn fit(a: FitArgs) -> Result<()> {
         pose_translation: [fit.pose.translation.x, fit.pose.translation.y, fit.pose.translation.z],
         posterior_sd_mean_observed: mean_where(true).unwrap_or(0.0),
         posterior_sd_mean_unobserved: mean_where(false),
+        fit_seconds,
         seconds: t.elapsed().as_secs_f64(),
     };
     eprintln!(
@@ -381,6 +390,70 @@ pub fn evaluate(manifest_path: &Path, out: &Path, folds: usize, samples: usize) 
     eprintln!(
         "wrote compactness, generalisation and specificity CSVs to {}",
         out.display()
+    );
+    Ok(())
+}
+
+pub fn synth_faces(
+    model: &Path,
+    out: &Path,
+    identities: std::ops::Range<usize>,
+    expressions: &str,
+    detail_mm: f64,
+    seed: u64,
+) -> Result<()> {
+    use morphface::model::ict::{Expression, IctModel};
+    if !(detail_mm.is_finite() && detail_mm >= 0.0) {
+        return Err(format!(
+            "--detail-mm must be a finite non-negative number, got {detail_mm}"
+        ));
+    }
+    if identities.is_empty() {
+        return Err("--identities must be at least 1".into());
+    }
+    let mut list = vec![Expression::Neutral];
+    if expressions == "all" {
+        list = Expression::ALL.to_vec();
+    } else {
+        for name in expressions.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+            let e = Expression::ALL.into_iter().find(|e| e.name() == name).ok_or_else(|| {
+                format!("unknown expression '{name}' (neutral, happy, sad, surprise, anger, disgust, fear)")
+            })?;
+            if !list.contains(&e) {
+                list.push(e);
+            }
+        }
+    }
+    let ict = IctModel::load(model).map_err(|e| e.to_string())?;
+    let dir = out.join("faces");
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut csv = String::from("mesh,identity,expression\n");
+    let count = identities.len();
+    // One person at a time keeps memory flat for large sets.
+    for person in identities {
+        for f in morphface::synth::face_set(&ict, person..person + 1, &list, detail_mm, seed) {
+            let name = format!("faces/p{:05}_{}.ply", f.identity, f.expression.name());
+            let mesh = TriMesh::new(f.positions, ict.neutral.triangles.clone());
+            io::write_mesh(
+                out.join(&name),
+                &mesh,
+                WriteOptions {
+                    binary: true,
+                    single_precision: true,
+                },
+            )
+            .map_err(|e| e.to_string())?;
+            csv.push_str(&format!("{name},p{:05},{}\n", f.identity, f.expression.name()));
+        }
+    }
+    let manifest = out.join("train.csv");
+    io::write_atomically(&manifest, |w| w.write_all(csv.as_bytes()).map_err(io::IoError::stream))
+        .map_err(|e| e.to_string())?;
+    eprintln!(
+        "wrote {count} people x {} expressions to {} (manifest {})",
+        list.len(),
+        dir.display(),
+        manifest.display()
     );
     Ok(())
 }

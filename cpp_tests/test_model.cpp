@@ -1,0 +1,211 @@
+// The morphable model through the C ABI and the C++ wrapper: the joint fit
+// against Eigen solving the same regularised least squares, generation,
+// building, saving and loading, reconstruction, and bad input.
+#include "test_support.hpp"
+
+#include <Eigen/Dense>
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+
+namespace {
+
+const std::string kIct = support::data_dir() + "/ict-face/ict_face_only.npz";
+
+std::string temp_path(const std::string& name) {
+    return (std::filesystem::temp_directory_path() / ("morphface-" + std::to_string(::getpid()) + "-" + name)).string();
+}
+
+Eigen::VectorXd flat(const std::vector<morphface::Point>& p) {
+    Eigen::VectorXd x(3 * p.size());
+    for (std::size_t v = 0; v < p.size(); ++v)
+        for (int c = 0; c < 3; ++c) x[3 * v + c] = p[v][c];
+    return x;
+}
+
+TEST(Model, JointFitEqualsEigenOnTheSameLeastSquares) {
+    const auto model = morphface::Model::import_ict(kIct, 0.5);
+    const auto info = model.info();
+    ASSERT_EQ(info.vertices, 9409u);
+    ASSERT_EQ(info.identity_components, 100u);
+    ASSERT_EQ(info.expression_components, 53u);
+    // The design matrix A (columns σ_j u_j) recovered through instances alone.
+    const Eigen::VectorXd mean = flat(model.instance({}).vertices());
+    const std::size_t k = 30 + 20;
+    Eigen::MatrixXd a(mean.size(), k);
+    for (std::size_t j = 0; j < k; ++j) {
+        morphface::Coefficients c;
+        if (j < 30) {
+            c.identity.assign(30, 0.0);
+            c.identity[j] = 1.0;
+        } else {
+            c.expression.assign(20, 0.0);
+            c.expression[j - 30] = 1.0;
+        }
+        a.col(j) = flat(model.instance(c).vertices()) - mean;
+    }
+    // A target face: a model face plus a smooth bump the model cannot follow.
+    auto truth = model.random_coefficients(3);
+    auto target = model.instance(truth).vertices();
+    for (auto& p : target) p[2] += 0.05 * std::sin(p[0]) * std::cos(p[1]);
+    std::vector<std::uint32_t> observed;
+    for (std::uint32_t v = 0; v < info.vertices; v += 3) observed.push_back(v);
+
+    mf_fit_options options;
+    ASSERT_EQ(mf_fit_options_default(&options), MF_OK);
+    options.identity_components = 30;
+    options.expression_components = 20;
+    options.noise_sd = 0.02;  // cm
+    const auto fit = model.fit(morphface::Mesh(target, model.instance({}).triangles()), observed, &options);
+    const auto c = fit.coefficients();
+    ASSERT_EQ(c.identity.size(), 30u);
+    ASSERT_EQ(c.expression.size(), 20u);
+
+    // Eigen: (A_oᵀ A_o / σ² + I) α = A_oᵀ (y_o − mean_o) / σ².
+    Eigen::MatrixXd ao(3 * observed.size(), k);
+    Eigen::VectorXd r(3 * observed.size());
+    const Eigen::VectorXd y = flat(target);
+    for (std::size_t i = 0; i < observed.size(); ++i)
+        for (int cc = 0; cc < 3; ++cc) {
+            ao.row(3 * i + cc) = a.row(3 * observed[i] + cc);
+            r[3 * i + cc] = y[3 * observed[i] + cc] - mean[3 * observed[i] + cc];
+        }
+    const double s2 = options.noise_sd * options.noise_sd;
+    const Eigen::MatrixXd normal = ao.transpose() * ao / s2 + Eigen::MatrixXd::Identity(k, k);
+    const Eigen::VectorXd alpha = normal.ldlt().solve(ao.transpose() * r / s2);
+    double worst = 0;
+    for (std::size_t j = 0; j < k; ++j) {
+        const double ours = j < 30 ? c.identity[j] : c.expression[j - 30];
+        worst = std::max(worst, std::abs(ours - alpha[j]));
+    }
+    std::printf("  joint fit: largest coefficient difference from Eigen %.2e (coefficients up to %.2f)\n", worst,
+                alpha.cwiseAbs().maxCoeff());
+    EXPECT_LT(worst, 1e-6 * std::max(1.0, alpha.cwiseAbs().maxCoeff()));
+
+    // The posterior: per-vertex sd equals sqrt(trace(A_v Σ A_vᵀ)).
+    const auto sd = fit.vertex_sd(info.vertices);
+    const Eigen::MatrixXd sigma = normal.inverse();
+    double worst_sd = 0;
+    for (std::uint32_t v = 0; v < info.vertices; v += 401) {
+        const Eigen::MatrixXd av = a.middleRows(3 * v, 3);
+        const double want = std::sqrt((av * sigma * av.transpose()).trace());
+        worst_sd = std::max(worst_sd, std::abs(sd[v] - want) / want);
+    }
+    EXPECT_LT(worst_sd, 1e-6) << "posterior sd differs from Eigen's";
+    const auto s = fit.summary();
+    EXPECT_NEAR(s.noise_sd, 0.02, 1e-15);
+    EXPECT_EQ(s.pose[0], 1.0);
+    EXPECT_EQ(s.pose[15], 1.0);
+}
+
+TEST(Model, BuildSaveLoadAndReconstruct) {
+    const auto ict = morphface::Model::import_ict(kIct, 0.5);
+    // Ten people from the ICT model, neutral and with two expressions.
+    std::vector<morphface::Mesh> meshes;
+    std::vector<std::string> ids, exprs;
+    for (int person = 0; person < 10; ++person) {
+        auto c = ict.random_coefficients(100 + person);
+        for (int e = 0; e < 3; ++e) {
+            morphface::Coefficients ce{c.identity, std::vector<double>(53, 0.0)};
+            if (e > 0) ce.expression = ict.random_coefficients(1000 + 3 * person + e).expression;
+            meshes.push_back(ict.instance(ce));
+            ids.push_back("p" + std::to_string(person));
+            exprs.push_back(e == 0 ? "neutral" : (e == 1 ? "smile" : "frown"));
+        }
+    }
+    std::vector<const morphface::Mesh*> ptrs;
+    for (auto& m : meshes) ptrs.push_back(&m);
+    mf_model_build_options options;
+    ASSERT_EQ(mf_model_build_options_default(&options), MF_OK);
+    options.identity_components = 9;  // all: the training faces are in the model's span
+    options.expression_components = 20;
+    auto built = morphface::Model::build(ptrs, ids, exprs, &options);
+    const auto info = built.info();
+    EXPECT_EQ(info.identity_components, 9u);
+    EXPECT_EQ(info.expression_components, 20u);
+    EXPECT_EQ(info.landmarks, 0u);
+    std::vector<std::uint32_t> lm = {100, 200, 300};
+    built.set_landmarks(lm);
+    EXPECT_EQ(built.info().landmarks, 3u);
+
+    const auto path = temp_path("model.npz");
+    built.save(path);
+    const auto back = morphface::Model::load(path);
+    std::filesystem::remove(path);
+    const auto c = built.random_coefficients(7);
+    const auto p = built.instance(c).vertices(), q = back.instance(c).vertices();
+    double worst = 0;
+    for (std::size_t v = 0; v < p.size(); ++v) worst = std::max(worst, support::max_abs_diff(p[v], q[v]));
+    EXPECT_LT(worst, 1e-4);
+    EXPECT_EQ(back.info().landmarks, 3u);
+
+    // Reconstruction keeps the observed side and fills the hidden one.
+    const auto& face = meshes[4];
+    const auto v = face.vertices();
+    std::vector<std::uint32_t> observed;
+    for (std::uint32_t i = 0; i < v.size(); ++i)
+        if (v[i][0] > 0.0) observed.push_back(i);
+    const auto rec = built.reconstruct(face, observed, 3);
+    const auto out = rec.mesh().vertices();
+    double hidden = 0, kept = 0;
+    std::size_t nh = 0;
+    for (std::uint32_t i = 0; i < v.size(); ++i) {
+        const double d = std::sqrt(std::pow(out[i][0] - v[i][0], 2) + std::pow(out[i][1] - v[i][1], 2) +
+                                   std::pow(out[i][2] - v[i][2], 2));
+        if (v[i][0] > 0.0) kept = std::max(kept, v[i][0] > 2.0 ? d : 0.0);
+        else {
+            hidden += d;
+            ++nh;
+        }
+    }
+    std::printf("  reconstruction of a training face's hidden half: mean %.2e cm\n", hidden / nh);
+    EXPECT_LT(hidden / nh, 0.01);
+    EXPECT_LT(kept, 1e-9) << "observed vertices far from the seam are kept";
+}
+
+TEST(Model, BadInputGetsStatusAndMessage) {
+    mf_model* m = nullptr;
+    EXPECT_EQ(mf_model_load(nullptr, &m), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_model_load("/nonexistent/model.npz", &m), MF_ERROR_IO);
+    EXPECT_EQ(m, nullptr);
+    const auto garbage = temp_path("garbage.npz");
+    std::FILE* f = std::fopen(garbage.c_str(), "wb");
+    std::fputs("not a zip archive", f);
+    std::fclose(f);
+    EXPECT_EQ(mf_model_load(garbage.c_str(), &m), MF_ERROR_PARSE);
+    std::filesystem::remove(garbage);
+    const auto model = morphface::Model::import_ict(kIct);
+    mf_fit_options options;
+    mf_fit_options_default(&options);
+    options.struct_size = 0;
+    mf_fit* fit = nullptr;
+    auto mesh = model.instance({});
+    EXPECT_EQ(mf_model_fit(model.get(), mesh.get(), nullptr, 0, &options, &fit), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(mf_last_error_message()).find("struct_size"), std::string::npos);
+    mf_fit_options_default(&options);
+    options.identity_components = -5;
+    EXPECT_EQ(mf_model_fit(model.get(), mesh.get(), nullptr, 0, &options, &fit), MF_ERROR_INVALID_ARGUMENT);
+    const std::uint32_t bad[] = {1, 2, 99999};
+    EXPECT_EQ(mf_model_fit(model.get(), mesh.get(), bad, 3, nullptr, &fit), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(mf_last_error_message()).find("99999"), std::string::npos);
+    EXPECT_EQ(mf_model_fit(model.get(), mesh.get(), nullptr, 5, nullptr, &fit), MF_ERROR_NULL_ARGUMENT);
+    std::vector<double> too_many(101, 0.0);
+    mf_mesh* out = nullptr;
+    EXPECT_EQ(mf_model_instance(model.get(), too_many.data(), too_many.size(), nullptr, 0, &out),
+              MF_ERROR_INVALID_ARGUMENT);
+    auto small = morphface::Mesh::load(std::string(MORPHFACE_SOURCE_DIR) + "/data/template/ict_neutral.ply");
+    EXPECT_EQ(fit, nullptr);
+    double sd[3];
+    EXPECT_EQ(mf_model_standard_deviations(model.get(), sd, 3, nullptr, 0), MF_ERROR_BUFFER_TOO_SMALL);
+    const char* id[] = {"a"};
+    const char* ex[] = {"smile"};
+    const mf_mesh* ms[] = {small.get()};
+    mf_model* built = nullptr;
+    EXPECT_EQ(mf_model_build(ms, id, ex, 1, nullptr, &built), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(mf_last_error_message()).find("neutral"), std::string::npos);
+    mf_model_destroy(nullptr);
+    mf_fit_destroy(nullptr);
+}
+
+}  // namespace
