@@ -135,34 +135,38 @@ fn pca_matches_an_independent_float64_svd() {
             assert!((dot - want).abs() < 1e-10, "u{a} · u{b} = {dot}");
         }
     }
-    // The randomized, streaming way finds the same leading components.
-    let randomized = build(
-        &faces,
-        &BuildOptions {
-            identity: Truncation::Count(10),
-            expression: Truncation::Count(10),
-            method: PcaMethod::Randomized {
-                oversampling: 8,
-                power_iterations: 3,
+    // The randomized way finds the same leading components, on the samples
+    // in memory and streamed from their source in blocks (no memory budget).
+    for budget in [usize::MAX, 0] {
+        let randomized = build(
+            &faces,
+            &BuildOptions {
+                identity: Truncation::Count(10),
+                expression: Truncation::Count(10),
+                method: PcaMethod::Randomized {
+                    oversampling: 8,
+                    power_iterations: 3,
+                },
+                block_size: 7,
+                memory_budget: budget,
+                ..Default::default()
             },
-            block_size: 7,
-            ..Default::default()
-        },
-    );
-    for k in 0..10 {
-        let rel = (randomized.identity.variances[k] - id.variances[k]).abs() / id.variances[k];
-        let rel_e =
-            (randomized.expression.variances[k] - model.expression.variances[k]).abs() / model.expression.variances[k];
+        );
+        for k in 0..10 {
+            let rel = (randomized.identity.variances[k] - id.variances[k]).abs() / id.variances[k];
+            let rel_e = (randomized.expression.variances[k] - model.expression.variances[k]).abs()
+                / model.expression.variances[k];
+            assert!(
+                rel < 1e-3 && rel_e < 1e-3,
+                "budget {budget}, component {k}: randomized variance off by {rel:e} / {rel_e:e}"
+            );
+        }
+        let cos = principal_cosines(&randomized.identity, 5, id, 5);
         assert!(
-            rel < 1e-3 && rel_e < 1e-3,
-            "component {k}: randomized variance off by {rel:e} / {rel_e:e}"
+            cos[4] > 0.999,
+            "leading 5-dimensional subspaces differ: cosines {cos:?}"
         );
     }
-    let cos = principal_cosines(&randomized.identity, 5, id, 5);
-    assert!(
-        cos[4] > 0.999,
-        "leading 5-dimensional subspaces differ: cosines {cos:?}"
-    );
 }
 
 #[test]

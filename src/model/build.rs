@@ -6,11 +6,12 @@
 //! - exact: the `N × N` Gram matrix of the centred samples and its eigen
 //!   decomposition (the samples held in memory: `8 N d` bytes);
 //! - randomized: the range finder of Halko, Martinsson and Tropp (2011)
-//!   with power iterations, streaming the samples from their source in
-//!   blocks, `2q + 3` passes; memory `O(d (k + p))` plus one block, so sets
-//!   too large for memory build from disk.
+//!   with power iterations (`2q + 2` passes over the samples), on the
+//!   samples in memory when they fit the memory budget, else streamed from
+//!   their source block by block (memory `O(d (k + p))` plus one block), so
+//!   sets larger than memory build from disk.
 //!
-//! `Auto` takes the exact way while the samples fit in 2 GiB.
+//! `Auto` takes the exact way up to 2,000 samples in memory.
 
 use super::morphable::{ModelError, MorphableModel, Subspace};
 use crate::linalg::{column, column_mut, gram_product, product};
@@ -33,7 +34,7 @@ pub enum Truncation {
 /// How the principal directions are computed.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub enum PcaMethod {
-    /// Exact when the samples fit in 2 GiB, randomized otherwise.
+    /// Exact up to 2,000 samples held in memory, randomized otherwise.
     Auto,
     Exact,
     /// Streaming randomized SVD: `oversampling` extra directions, `power_iterations` passes pairs.
@@ -61,8 +62,12 @@ pub struct BuildOptions {
     pub expression: Truncation,
     pub method: PcaMethod,
     pub expression_origin: ExpressionOrigin,
-    /// Samples loaded and processed together (randomized method).
+    /// Samples loaded and processed together.
     pub block_size: usize,
+    /// Samples are held in memory (read once) while they take at most this
+    /// many bytes as f64, and streamed from their source otherwise (read
+    /// once per pass of the randomized method).
+    pub memory_budget: usize,
     /// Seed of the randomized method's test matrix.
     pub seed: u64,
 }
@@ -76,6 +81,7 @@ impl Default for BuildOptions {
             method: PcaMethod::Auto,
             expression_origin: ExpressionOrigin::Neutral,
             block_size: 256,
+            memory_budget: 2 << 30,
             seed: 1,
         }
     }
@@ -99,9 +105,9 @@ pub struct BuildReport {
     /// Fraction of the total variance the kept components retain.
     pub identity_retained: f64,
     pub expression_retained: f64,
-    /// "exact" or "randomized".
+    /// The method of each PCA ("exact" or "randomized").
     pub method: String,
-    /// Times each face was read.
+    /// Passes over the data, identity and expression PCA together (1 per PCA when held in memory).
     pub passes: usize,
     pub seconds: f64,
 }
@@ -170,13 +176,26 @@ pub fn build_model(
         Ok(super::morphable::to_coordinates(&p))
     };
     let identity_rows = |r: usize| checked(neutrals[r]);
+    let (identity, id_stats) = pca(&identity_rows, neutrals.len(), d, true, options.identity, options)?;
+    // Every offset needs its neutral face: keep the neutral faces in memory
+    // when they take at most a quarter of the budget, rather than re-read them.
+    let cache: std::collections::HashMap<usize, Vec<f64>> =
+        if !pairs.is_empty() && (neutrals.len() as f64) * (d as f64) * 8.0 <= options.memory_budget as f64 / 4.0 {
+            let loaded: Vec<Result<(usize, Vec<f64>), ModelError>> =
+                crate::parallel::install(|| neutrals.par_iter().map(|&n| checked(n).map(|x| (n, x))).collect());
+            loaded.into_iter().collect::<Result<_, _>>()?
+        } else {
+            std::collections::HashMap::new()
+        };
     let expression_rows = |r: usize| -> Result<Vec<f64>, ModelError> {
         let (e, n) = pairs[r];
         let mut x = checked(e)?;
-        x.iter_mut().zip(checked(n)?).for_each(|(a, b)| *a -= b);
+        match cache.get(&n) {
+            Some(neutral) => x.iter_mut().zip(neutral).for_each(|(a, b)| *a -= b),
+            None => x.iter_mut().zip(checked(n)?).for_each(|(a, b)| *a -= b),
+        }
         Ok(x)
     };
-    let (identity, id_stats) = pca(&identity_rows, neutrals.len(), d, true, options.identity, options)?;
     let (expression, ex_stats) = if pairs.is_empty() {
         (Subspace::empty(vec![0.0; d]), PcaStats::default())
     } else {
@@ -197,8 +216,12 @@ pub fn build_model(
         expression_components: ke,
         identity_retained: id_stats.retained,
         expression_retained: ex_stats.retained,
-        method: id_stats.method.to_string(),
-        passes: id_stats.passes + 2 * ex_stats.passes,
+        method: if pairs.is_empty() {
+            format!("identity {}", id_stats.method)
+        } else {
+            format!("identity {}, expression {}", id_stats.method, ex_stats.method)
+        },
+        passes: id_stats.passes + ex_stats.passes,
         seconds: t0.elapsed().as_secs_f64(),
     };
     let model = MorphableModel {
@@ -208,7 +231,7 @@ pub fn build_model(
         landmarks,
         expression_labels: labels.into_iter().collect(),
         provenance: format!(
-            "built by morphface {} from {} identities and {} expressive faces: {ki} identity and {ke} expression components ({} PCA)",
+            "built by morphface {} from {} identities and {} expressive faces: {ki} identity and {ke} expression components (PCA: {})",
             env!("CARGO_PKG_VERSION"),
             report.identities,
             report.expression_samples,
@@ -244,19 +267,30 @@ fn pca(
         }
     }
     let dof = if centre { count.saturating_sub(1) } else { count }.max(1) as f64;
+    let fits = (count as f64) * (d as f64) * 8.0 <= options.memory_budget as f64;
     let exact = match options.method {
         PcaMethod::Exact => true,
         PcaMethod::Randomized { .. } => false,
-        PcaMethod::Auto => (count as f64) * (d as f64) * 8.0 <= 2.0 * (1u64 << 30) as f64 && count <= 4000,
+        // The Gram matrix's eigen decomposition grows as N³ (1.4 s at 2,000 here).
+        PcaMethod::Auto => fits && count <= 2000,
     };
-    if exact {
-        // Samples as columns of X (d × N), centred; G = Xᵀ X; X v / sqrt(λ) are the directions.
+    let mut reads = 0;
+    // Samples as the columns of X (d × N), centred, when they fit in memory.
+    let mut held: Option<(Mat<f64>, Vec<f64>)> = None;
+    if exact || fits {
         let mut x = Mat::<f64>::zeros(d, count);
-        let rows: Vec<Result<Vec<f64>, ModelError>> =
-            crate::parallel::install(|| (0..count).into_par_iter().map(row).collect());
-        for (j, r) in rows.into_iter().enumerate() {
-            column_mut(x.as_mut(), j).copy_from_slice(&r?);
-        }
+        stream(
+            row,
+            count,
+            options.block_size.max(1),
+            None,
+            &mut reads,
+            &mut |start, xb| {
+                for j in 0..xb.ncols() {
+                    column_mut(x.as_mut(), start + j).copy_from_slice(column(xb, j));
+                }
+            },
+        )?;
         let mean = sample_mean(&x, centre);
         for j in 0..count {
             column_mut(x.as_mut(), j)
@@ -264,6 +298,11 @@ fn pca(
                 .zip(&mean)
                 .for_each(|(a, m)| *a -= m);
         }
+        held = Some((x, mean));
+    }
+    if exact {
+        // G = Xᵀ X; X v / sqrt(λ) are the directions.
+        let (x, mean) = held.expect("loaded above");
         let g = gram_product(x.as_ref(), x.as_ref());
         let total: f64 = (0..count).map(|j| g[(j, j)]).sum::<f64>() / dof;
         let eig = g
@@ -278,80 +317,101 @@ fn pca(
         let k = kept(&variances, total, truncation);
         let v = Mat::<f64>::from_fn(count, k, |i, c| u[(i, order[c])] / s[order[c]].sqrt());
         let dirs = product(x.as_ref(), v.as_ref());
-        finish(mean, &dirs, variances, total, k, d, "exact", 1)
-    } else {
-        let (oversampling, power_iterations) = match options.method {
-            PcaMethod::Randomized {
-                oversampling,
-                power_iterations,
-            } => (oversampling, power_iterations),
-            _ => (10, 3),
-        };
-        let wanted = match truncation {
-            Truncation::Count(k) => k,
-            Truncation::Variance(_) => 200,
-        }
-        .min(count)
-        .max(1);
-        let l = (wanted + oversampling).min(count);
-        let block = options.block_size.max(1);
-        let mut passes = 0;
-        let mut mean = vec![0.0; d];
-        if centre {
-            stream(row, count, block, None, &mut passes, &mut |_, xb| {
-                for j in 0..xb.ncols() {
-                    mean.iter_mut().zip(column(xb, j)).for_each(|(m, x)| *m += x);
-                }
-            })?;
-            mean.iter_mut().for_each(|m| *m /= count as f64);
-        }
-        let mut rng = rand::rngs::StdRng::seed_from_u64(options.seed);
-        let omega = Mat::<f64>::from_fn(d, l, |_, _| StandardNormal.sample(&mut rng));
-        // Y = X Ω (N × l, the centred samples as the rows of X), with the total sum of squares.
-        let mut y = Mat::<f64>::zeros(count, l);
-        let mut total = 0.0;
-        stream(row, count, block, Some(&mean), &mut passes, &mut |start, xb| {
-            total += (0..xb.ncols())
-                .map(|j| column(xb, j).iter().map(|v| v * v).sum::<f64>())
-                .sum::<f64>();
-            let yb = gram_product(xb, omega.as_ref());
-            y.subrows_mut(start, xb.ncols()).copy_from(&yb);
-        })?;
-        let total = total / dof;
-        // Z = Xᵀ Q (d × l), accumulated block by block.
-        let transpose_times = |q: &Mat<f64>, passes: &mut usize| -> Result<Mat<f64>, ModelError> {
-            let mut z = Mat::<f64>::zeros(d, l);
-            stream(row, count, block, Some(&mean), passes, &mut |start, xb| {
-                z += product(xb, q.subrows(start, xb.ncols()));
-            })?;
-            Ok(z)
-        };
-        let mut q = y.qr().compute_thin_Q();
-        for _ in 0..power_iterations {
-            let z = transpose_times(&q, &mut passes)?.qr().compute_thin_Q();
-            let mut y = Mat::<f64>::zeros(count, l);
-            stream(row, count, block, Some(&mean), &mut passes, &mut |start, xb| {
-                let yb = gram_product(xb, z.as_ref());
-                y.subrows_mut(start, xb.ncols()).copy_from(&yb);
-            })?;
-            q = y.qr().compute_thin_Q();
-        }
-        // B = Qᵀ X, i.e. Z = Xᵀ Q = U S Wᵀ: U are the directions, S² / dof the variances.
-        let z = transpose_times(&q, &mut passes)?;
-        let svd = z
-            .thin_svd()
-            .map_err(|e| ModelError::Numerical(format!("SVD of the projected samples: {e:?}")))?;
-        let s = svd.S().column_vector();
-        let top = s[0];
-        let variances: Vec<f64> = (0..l)
-            .filter(|&j| s[j] > 1e-9 * top && top > 0.0)
-            .map(|j| s[j] * s[j] / dof)
-            .take(wanted)
-            .collect();
-        let k = kept(&variances, total, truncation);
-        let dirs = svd.U().subcols(0, k).to_owned();
-        finish(mean, &dirs, variances, total, k, d, "randomized", passes)
+        return finish(mean, &dirs, variances, total, k, d, "exact", reads);
     }
+    let (oversampling, power_iterations) = match options.method {
+        PcaMethod::Randomized {
+            oversampling,
+            power_iterations,
+        } => (oversampling, power_iterations),
+        // Passes over samples in memory are cheap: as many power iterations
+        // as scikit-learn's default; streamed ones cost a read of every face.
+        _ => (20, if held.is_some() { 7 } else { 4 }),
+    };
+    let wanted = match truncation {
+        Truncation::Count(k) => k,
+        Truncation::Variance(_) => 200,
+    }
+    .min(count)
+    .max(1);
+    let l = (wanted + oversampling).min(count);
+    let block = options.block_size.max(1);
+    // The mean: from memory, or one pass.
+    let mean = match &held {
+        Some((_, m)) => m.clone(),
+        None => {
+            let mut mean = vec![0.0; d];
+            if centre {
+                stream(row, count, block, None, &mut reads, &mut |_, xb| {
+                    for j in 0..xb.ncols() {
+                        mean.iter_mut().zip(column(xb, j)).for_each(|(m, x)| *m += x);
+                    }
+                })?;
+                mean.iter_mut().for_each(|m| *m /= count as f64);
+            }
+            mean
+        }
+    };
+    // One pass over the centred samples, from memory or streamed from the source.
+    let sweep = |reads: &mut usize, f: &mut dyn FnMut(usize, faer::MatRef<'_, f64>)| -> Result<(), ModelError> {
+        match &held {
+            Some((x, _)) => {
+                f(0, x.as_ref());
+                Ok(())
+            }
+            None => stream(row, count, block, Some(&mean), reads, f),
+        }
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(options.seed);
+    let omega = Mat::<f64>::from_fn(d, l, |_, _| StandardNormal.sample(&mut rng));
+    // Y = X Ω (N × l, the centred samples as the rows of X), with the total sum of squares.
+    let mut y = Mat::<f64>::zeros(count, l);
+    let mut total = 0.0;
+    sweep(&mut reads, &mut |start, xb| {
+        total += (0..xb.ncols())
+            .map(|j| column(xb, j).iter().map(|v| v * v).sum::<f64>())
+            .sum::<f64>();
+        let yb = gram_product(xb, omega.as_ref());
+        y.subrows_mut(start, xb.ncols()).copy_from(&yb);
+    })?;
+    let total = total / dof;
+    // Z = Xᵀ Q (d × l), accumulated block by block.
+    let transpose_times = |q: &Mat<f64>, reads: &mut usize| -> Result<Mat<f64>, ModelError> {
+        let mut z = Mat::<f64>::zeros(d, l);
+        sweep(reads, &mut |start, xb| {
+            z += product(xb, q.subrows(start, xb.ncols()));
+        })?;
+        Ok(z)
+    };
+    let mut q = y.qr().compute_thin_Q();
+    for _ in 0..power_iterations {
+        let z = transpose_times(&q, &mut reads)?.qr().compute_thin_Q();
+        let mut y = Mat::<f64>::zeros(count, l);
+        let mut fill = |start: usize, xb: faer::MatRef<'_, f64>| {
+            let yb = gram_product(xb, z.as_ref());
+            y.subrows_mut(start, xb.ncols()).copy_from(&yb);
+        };
+        match &held {
+            Some((x, _)) => fill(0, x.as_ref()),
+            None => stream(row, count, block, Some(&mean), &mut reads, &mut fill)?,
+        }
+        q = y.qr().compute_thin_Q();
+    }
+    // B = Qᵀ X, i.e. Z = Xᵀ Q = U S Wᵀ: U are the directions, S² / dof the variances.
+    let z = transpose_times(&q, &mut reads)?;
+    let svd = z
+        .thin_svd()
+        .map_err(|e| ModelError::Numerical(format!("SVD of the projected samples: {e:?}")))?;
+    let s = svd.S().column_vector();
+    let top = s[0];
+    let variances: Vec<f64> = (0..l)
+        .filter(|&j| s[j] > 1e-9 * top && top > 0.0)
+        .map(|j| s[j] * s[j] / dof)
+        .take(wanted)
+        .collect();
+    let k = kept(&variances, total, truncation);
+    let dirs = svd.U().subcols(0, k).to_owned();
+    finish(mean, &dirs, variances, total, k, d, "randomized", reads)
 }
 
 /// One pass over the samples in blocks of `block`: `f(first sample, d × b block)`,

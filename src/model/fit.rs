@@ -143,8 +143,7 @@ impl Design {
     }
 }
 
-/// The posterior of α given targets `y` (model frame) at vertices `rows`
-/// with weights `w` and noise `sigma` (model units).
+/// The Gaussian posterior of the coefficients.
 struct Posterior {
     alpha: Vec<f64>,
     covariance: Mat<f64>,
@@ -152,6 +151,74 @@ struct Posterior {
     dof: f64,
 }
 
+/// The data part of the normal equations for observations at vertices
+/// `rows` with weights `w`: `G = A_oᵀ W A_o`. It does not depend on the
+/// targets or the noise level, so the alternations that only move those
+/// (pose, noise estimate) reuse it.
+struct NormalEquations {
+    /// `A_o` (3m × K).
+    ao: Mat<f64>,
+    g: Mat<f64>,
+    w: Vec<f64>,
+}
+
+impl NormalEquations {
+    fn new(design: &Design, rows: &[usize], w: &[f64]) -> NormalEquations {
+        let k = design.k();
+        let m = rows.len();
+        let mut ao = Mat::<f64>::zeros(3 * m, k);
+        let mut wao = Mat::<f64>::zeros(3 * m, k);
+        for j in 0..k {
+            let src = column(design.a.as_ref(), j);
+            let (dst, wdst) = (column_mut(ao.as_mut(), j), column_mut(wao.as_mut(), j));
+            for (r, &v) in rows.iter().enumerate() {
+                for c in 0..3 {
+                    dst[3 * r + c] = src[3 * v + c];
+                    wdst[3 * r + c] = w[r] * src[3 * v + c];
+                }
+            }
+        }
+        let g = gram_product(ao.as_ref(), wao.as_ref());
+        NormalEquations { ao, g, w: w.to_vec() }
+    }
+
+    /// The posterior of α given targets `y` (model frame) at `rows`, noise `sigma` (model units).
+    fn solve(&self, design: &Design, rows: &[usize], y: &[Point3<f64>], sigma: f64) -> Result<Posterior, ModelError> {
+        let k = design.k();
+        let mut wr = Mat::<f64>::zeros(3 * rows.len(), 1);
+        for (r, &v) in rows.iter().enumerate() {
+            for c in 0..3 {
+                wr[(3 * r + c, 0)] = self.w[r] * (y[r][c] - design.mean[3 * v + c]);
+            }
+        }
+        let inv_var = 1.0 / (sigma * sigma);
+        let mut normal = Mat::<f64>::from_fn(k, k, |i, j| self.g[(i, j)] * inv_var);
+        for i in 0..k {
+            normal[(i, i)] += 1.0;
+        }
+        let llt = normal.llt(Side::Lower).map_err(|e| {
+            ModelError::Numerical(format!("the fit's normal equations are not positive definite: {e:?}"))
+        })?;
+        let mut b = gram_product(self.ao.as_ref(), wr.as_ref());
+        for i in 0..k {
+            b[(i, 0)] *= inv_var;
+        }
+        let alpha_m = llt.solve(&b);
+        let covariance = llt.solve(Mat::<f64>::identity(k, k));
+        let trace: f64 = (0..k).map(|i| covariance[(i, i)]).sum();
+        let alpha: Vec<f64> = (0..k).map(|i| alpha_m[(i, 0)]).collect();
+        if alpha.iter().any(|x| !x.is_finite()) {
+            return Err(ModelError::Numerical("the fitted coefficients are not finite".into()));
+        }
+        Ok(Posterior {
+            alpha,
+            covariance,
+            dof: k as f64 - trace,
+        })
+    }
+}
+
+/// The posterior of α, from scratch (see [`NormalEquations`]).
 fn posterior(
     design: &Design,
     rows: &[usize],
@@ -159,54 +226,7 @@ fn posterior(
     w: &[f64],
     sigma: f64,
 ) -> Result<Posterior, ModelError> {
-    let k = design.k();
-    let m = rows.len();
-    let mut ao = Mat::<f64>::zeros(3 * m, k);
-    let mut wao = Mat::<f64>::zeros(3 * m, k);
-    for j in 0..k {
-        let src = column(design.a.as_ref(), j);
-        let (dst, wdst) = (column_mut(ao.as_mut(), j), column_mut(wao.as_mut(), j));
-        for (r, &v) in rows.iter().enumerate() {
-            for c in 0..3 {
-                dst[3 * r + c] = src[3 * v + c];
-                wdst[3 * r + c] = w[r] * src[3 * v + c];
-            }
-        }
-    }
-    let mut resid = Mat::<f64>::zeros(3 * m, 1);
-    for (r, &v) in rows.iter().enumerate() {
-        for c in 0..3 {
-            resid[(3 * r + c, 0)] = y[r][c] - design.mean[3 * v + c];
-        }
-    }
-    let inv_var = 1.0 / (sigma * sigma);
-    let mut normal = gram_product(ao.as_ref(), wao.as_ref());
-    let rhs = gram_product(wao.as_ref(), resid.as_ref());
-    for i in 0..k {
-        for j in 0..k {
-            normal[(i, j)] *= inv_var;
-        }
-        normal[(i, i)] += 1.0;
-    }
-    let llt = normal
-        .llt(Side::Lower)
-        .map_err(|e| ModelError::Numerical(format!("the fit's normal equations are not positive definite: {e:?}")))?;
-    let mut b = rhs;
-    for i in 0..k {
-        b[(i, 0)] *= inv_var;
-    }
-    let alpha_m = llt.solve(&b);
-    let covariance = llt.solve(Mat::<f64>::identity(k, k));
-    let trace: f64 = (0..k).map(|i| covariance[(i, i)]).sum();
-    let alpha: Vec<f64> = (0..k).map(|i| alpha_m[(i, 0)]).collect();
-    if alpha.iter().any(|x| !x.is_finite()) {
-        return Err(ModelError::Numerical("the fitted coefficients are not finite".into()));
-    }
-    Ok(Posterior {
-        alpha,
-        covariance,
-        dof: k as f64 - trace,
-    })
+    NormalEquations::new(design, rows, w).solve(design, rows, y, sigma)
 }
 
 /// `sqrt(trace(A_v Σ A_vᵀ))` per vertex, times `scale`.
@@ -301,10 +321,17 @@ pub fn fit_mesh(
         1
     };
     let mut post = None;
+    let mut normal: Option<NormalEquations> = None;
     for _ in 0..rounds {
         let inv = pose.inverse();
         let y_model: Vec<Point3<f64>> = y.iter().map(|p| inv.apply(p)).collect();
-        let p = posterior(&design, &rows, &y_model, &w, sigma / pose.scale)?;
+        if normal.as_ref().is_none_or(|n| n.w != w) {
+            normal = Some(NormalEquations::new(&design, &rows, &w));
+        }
+        let p = normal
+            .as_ref()
+            .expect("just built")
+            .solve(&design, &rows, &y_model, sigma / pose.scale)?;
         let fitted = design.instance(&p.alpha);
         if options.rigid {
             let src: Vec<Point3<f64>> = rows.iter().map(|&v| fitted[v]).collect();

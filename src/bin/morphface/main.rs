@@ -205,6 +205,9 @@ enum Command {
         /// Landmark vertex indices, one per line (default: the ICT template's when the topology is ICT's).
         #[arg(long)]
         landmarks: Option<PathBuf>,
+        /// Faces are held in memory up to this many MiB (as f64) and streamed from disk beyond.
+        #[arg(long, default_value_t = 2048)]
+        memory_budget_mib: usize,
         /// Write the build report as JSON.
         #[arg(long)]
         report: Option<PathBuf>,
@@ -266,6 +269,9 @@ enum Command {
         /// Rings of observed vertices over which registered and model faces are blended.
         #[arg(long, default_value_t = 4)]
         blend_rings: usize,
+        /// Also fit a similarity pose (the mesh is in the scan's frame, not the model's).
+        #[arg(long)]
+        rigid: bool,
         #[arg(long)]
         report: Option<PathBuf>,
         #[arg(long)]
@@ -436,6 +442,7 @@ fn main() -> ExitCode {
             retained_variance,
             method,
             landmarks,
+            memory_budget_mib,
             report,
             json,
         } => model::build(model::BuildArgs {
@@ -446,6 +453,7 @@ fn main() -> ExitCode {
             retained_variance,
             method: &method,
             landmarks: landmarks.as_deref(),
+            memory_budget: memory_budget_mib << 20,
             report: report.as_deref(),
             json,
         }),
@@ -481,6 +489,7 @@ fn main() -> ExitCode {
             observed,
             out,
             blend_rings,
+            rigid,
             report,
             uncertainty,
             json,
@@ -491,7 +500,7 @@ fn main() -> ExitCode {
             out: &out,
             report: report.as_deref(),
             uncertainty: uncertainty.as_deref(),
-            rigid: false,
+            rigid,
             robust: false,
             identity_components: None,
             expression_components: None,

@@ -114,6 +114,7 @@ pub struct BuildArgs<'a> {
     pub retained_variance: Option<f64>,
     pub method: &'a str,
     pub landmarks: Option<&'a Path>,
+    pub memory_budget: usize,
     pub report: Option<&'a Path>,
     pub json: bool,
 }
@@ -143,6 +144,7 @@ pub fn build(a: BuildArgs) -> Result<()> {
         identity: truncation(a.identity_components),
         expression: truncation(a.expression_components),
         method,
+        memory_budget: a.memory_budget,
         ..BuildOptions::default()
     };
     let landmarks = landmarks_for(first.vertex_count(), a.landmarks)?;
@@ -151,7 +153,7 @@ pub fn build(a: BuildArgs) -> Result<()> {
         .map_err(|e| format!("building the model: {e}"))?;
     model.save(a.out).map_err(|e| e.to_string())?;
     eprintln!(
-        "built {}: {} identities, {} expressive faces -> {} identity ({:.1} % variance) and {} expression components ({:.1} %), {} PCA, {:.2} s",
+        "built {}: {} identities, {} expressive faces -> {} identity ({:.1} % variance) and {} expression components ({:.1} %), PCA: {}, {:.2} s",
         a.out.display(),
         report.identities,
         report.expression_samples,
