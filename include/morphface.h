@@ -402,7 +402,7 @@ typedef struct mf_fit_options {
    */
   int32_t rigid;
   /**
-   * Non-zero: Huber weights against outlying vertices.
+   * Non-zero: robust weights against outlying vertices (Huber, then Tukey's biweight).
    */
   int32_t robust;
   /**

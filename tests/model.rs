@@ -490,3 +490,109 @@ fn bad_training_sets_and_arguments_are_refused() {
     let err = fit_mesh(&model, &faces[0].positions, Some(&[999_999]), &FitOptions::default()).unwrap_err();
     assert!(err.to_string().contains("999999"), "{err}");
 }
+
+#[test]
+fn pose_and_outliers_are_handled() {
+    let (_, model) = training();
+    let face = &face_set(ict(), 800..801, &[Expression::Sad], 1.5, 2)[0].positions;
+    // The same face moved by a similarity: the rigid fit recovers it.
+    let r = nalgebra::Rotation3::from_euler_angles(0.2, -0.3, 0.1);
+    let moved: Vec<Point3<f64>> = face
+        .iter()
+        .map(|p| Point3::from(r * p.coords * 1.1 + nalgebra::Vector3::new(50.0, -20.0, 400.0)))
+        .collect();
+    let plain = fit_mesh(model, face, None, &FitOptions::default()).unwrap();
+    let rigid = fit_mesh(
+        model,
+        &moved,
+        None,
+        &FitOptions {
+            rigid: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let e_plain = mean_distance(&plain.positions, face, 0..face.len());
+    let e_rigid = mean_distance(&rigid.positions, &moved, 0..face.len()) / 1.1;
+    println!(
+        "rigid fit: {e_rigid:.3} mm (scale {:.4}) against {e_plain:.3} mm in the model's frame",
+        rigid.pose.scale
+    );
+    // The scale comes from the mean face's alignment, so it includes this person's size.
+    assert!((rigid.pose.scale / 1.1 - 1.0).abs() < 0.1, "scale {}", rigid.pose.scale);
+    assert!(
+        e_rigid < 1.15 * e_plain,
+        "rigid {e_rigid:.3} mm, in the model's frame {e_plain:.3} mm"
+    );
+    // 10% of the vertices pulled 15 mm off: Huber weights keep the fit on the face.
+    let mut corrupted = face.clone();
+    for v in (0..face.len()).step_by(10) {
+        corrupted[v].z += 15.0;
+    }
+    let clean: Vec<usize> = (0..face.len()).filter(|v| v % 10 != 0).collect();
+    let naive = fit_mesh(model, &corrupted, None, &FitOptions::default()).unwrap();
+    let robust = fit_mesh(
+        model,
+        &corrupted,
+        None,
+        &FitOptions {
+            robust: true,
+            iterations: 10,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let e_naive = mean_distance(&naive.positions, face, clean.iter().copied());
+    let e_robust = mean_distance(&robust.positions, face, clean.iter().copied());
+    println!("outliers: robust fit {e_robust:.3} mm, plain least squares {e_naive:.3} mm (clean fit {e_plain:.3} mm)");
+    assert!(e_robust < 0.7 * e_naive, "robust {e_robust:.3} vs plain {e_naive:.3}");
+}
+
+#[test]
+fn model_space_icp_fits_a_raw_scan() {
+    use morphface::model::fit::{ScanFitOptions, fit_scan};
+    use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
+    let (_, model) = training();
+    let seeded = morphface::synth::seeded_identity(31, 100, [1.2, 0.6]);
+    for (name, spec) in [
+        (
+            "happy, one view",
+            ScanSpec {
+                identity: seeded.clone(),
+                expression: Expression::Happy,
+                landmark_noise_mm: 2.0,
+                detail_mm: 1.5,
+                seed: 4,
+                ..Default::default()
+            },
+        ),
+        (
+            "surprise, hand, 2% spikes",
+            ScanSpec {
+                identity: seeded.clone(),
+                expression: Expression::Surprise,
+                occluders: vec![Occluder::Hand],
+                outlier_fraction: 0.02,
+                landmark_noise_mm: 2.0,
+                detail_mm: 1.5,
+                unit: Unit::Millimetres,
+                seed: 5,
+                ..Default::default()
+            },
+        ),
+    ] {
+        let sim = simulate(ict(), &spec);
+        let index = morphface::spatial::SurfaceIndex::new(&sim.scan).unwrap();
+        let t = std::time::Instant::now();
+        let fit = fit_scan(model, &index, &sim.landmarks, &ScanFitOptions::default()).unwrap();
+        let seconds = t.elapsed().as_secs_f64();
+        let visible: Vec<usize> = (0..sim.truth.len()).filter(|&v| sim.visible[v]).collect();
+        let err = mean_distance(&fit.fit.positions, &sim.truth, visible.iter().copied());
+        println!(
+            "{name:28}: model-space ICP {err:.2} mm over the visible vertices ({} corresponded), {seconds:.2} s",
+            fit.corresponded.len()
+        );
+        assert!(err < 2.5, "{name}: {err:.2} mm");
+        assert!(fit.corresponded.len() > 2000);
+    }
+}

@@ -186,6 +186,10 @@ fn build_fit_reconstruct_from_the_command_line() {
         assert!(text.starts_with("components,mean,sd\n"), "{name}: {text}");
         assert!(text.lines().count() > 2, "{name}: {text}");
     }
+    for name in ["compactness", "generalisation", "specificity"] {
+        let png = std::fs::read(eval.join(format!("{name}.png"))).unwrap();
+        assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000, "{name}.png");
+    }
     let g = std::fs::read_to_string(eval.join("generalisation.csv")).unwrap();
     let errors: Vec<f64> = g
         .lines()

@@ -454,7 +454,7 @@ pub struct mf_fit_options {
     pub noise_sd: f64,
     /// Non-zero: also fit a similarity from the model's frame to the mesh's.
     pub rigid: i32,
-    /// Non-zero: Huber weights against outlying vertices.
+    /// Non-zero: robust weights against outlying vertices (Huber, then Tukey's biweight).
     pub robust: i32,
     /// Alternations of coefficients with pose, weights and noise estimate.
     pub iterations: u32,

@@ -36,9 +36,12 @@ pub struct FitOptions {
     /// (`None`: estimated from the residuals, starting from 1 % of the
     /// mean face's RMS radius).
     pub noise_sd: Option<f64>,
-    /// Also fit a similarity (rotation, translation, scale) from the model's frame to the data's.
+    /// Also fit a similarity from the model's frame to the data's: its scale
+    /// from the mean face's alignment (units, overall size), then rotation
+    /// and translation alternated with the coefficients.
     pub rigid: bool,
-    /// Huber weights on the vertex residuals (threshold 2√3 σ).
+    /// Robust weights on the vertex residuals: Huber (threshold 2√3 σ) for
+    /// the first half of the iterations, then Tukey's biweight (4.685 √3 σ).
     pub robust: bool,
     /// Alternations of coefficients with pose, weights and noise estimate.
     pub iterations: usize,
@@ -253,6 +256,21 @@ fn vertex_sd(design: &Design, covariance: &Mat<f64>, scale: f64) -> Result<Vec<f
     Ok(var.into_iter().map(|s| scale * s.sqrt()).collect())
 }
 
+/// Rotation and translation from the model's frame to the data's with the
+/// scale held: the identity components carry size (the first one mostly is
+/// size), so a free scale would trade off against them at every update.
+fn update_pose(pose: &Similarity, src: &[Point3<f64>], dst: &[Point3<f64>], w: &[f64]) -> Similarity {
+    let scaled: Vec<Point3<f64>> = src.iter().map(|p| Point3::from(p.coords * pose.scale)).collect();
+    match umeyama(&scaled, dst, Some(w), false) {
+        Ok(u) => Similarity {
+            scale: pose.scale,
+            rotation: u.rotation,
+            translation: u.translation,
+        },
+        Err(_) => *pose,
+    }
+}
+
 fn check_rows(model: &MorphableModel, observed: &[u32]) -> Result<Vec<usize>, ModelError> {
     let n = model.vertex_count();
     observed
@@ -322,7 +340,7 @@ pub fn fit_mesh(
     };
     let mut post = None;
     let mut normal: Option<NormalEquations> = None;
-    for _ in 0..rounds {
+    for round in 0..rounds {
         let inv = pose.inverse();
         let y_model: Vec<Point3<f64>> = y.iter().map(|p| inv.apply(p)).collect();
         if normal.as_ref().is_none_or(|n| n.w != w) {
@@ -335,9 +353,7 @@ pub fn fit_mesh(
         let fitted = design.instance(&p.alpha);
         if options.rigid {
             let src: Vec<Point3<f64>> = rows.iter().map(|&v| fitted[v]).collect();
-            if let Ok(t) = umeyama(&src, &y, Some(&w), true) {
-                pose = t;
-            }
+            pose = update_pose(&pose, &src, &y, &w);
         }
         let resid: Vec<f64> = rows
             .iter()
@@ -356,8 +372,19 @@ pub fn fit_mesh(
             }
         }
         if options.robust {
-            let c = 2.0 * 3f64.sqrt() * sigma;
-            w = resid.iter().map(|&r| if r <= c { 1.0 } else { c / r }).collect();
+            // Huber first (convex: a safe start from least squares), then
+            // Tukey's biweight, which gives gross outliers no weight at all.
+            let scale = 3f64.sqrt() * sigma;
+            w = if round < rounds / 2 {
+                let c = 2.0 * scale;
+                resid.iter().map(|&r| if r <= c { 1.0 } else { c / r }).collect()
+            } else {
+                let c = 4.685 * scale;
+                resid
+                    .iter()
+                    .map(|&r| if r < c { (1.0 - (r / c).powi(2)).powi(2) } else { 0.0 })
+                    .collect()
+            };
         }
         post = Some(p);
     }
@@ -506,9 +533,7 @@ pub fn fit_scan(
         alpha.clone_from(&post.alpha);
         let fitted = design.instance(&alpha);
         let src: Vec<Point3<f64>> = rows.iter().map(|&v| fitted[v]).collect();
-        if let Ok(t) = umeyama(&src, &y, Some(&w), true) {
-            pose = t;
-        }
+        pose = update_pose(&pose, &src, &y, &w);
         if options.fit.noise_sd.is_none() && accepted > 0 {
             let (sw, swr) = (0..accepted).fold((0.0, 0.0), |(a, b), r| {
                 (

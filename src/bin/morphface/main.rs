@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 mod model;
+mod plot;
 
 #[derive(Parser)]
 #[command(
@@ -240,7 +241,7 @@ enum Command {
         /// Also fit a similarity pose (the mesh is in another frame than the model).
         #[arg(long)]
         rigid: bool,
-        /// Down-weight outlying vertices (Huber).
+        /// Down-weight outlying vertices (Huber, then Tukey's biweight).
         #[arg(long)]
         robust: bool,
         /// Identity components used (default: all).

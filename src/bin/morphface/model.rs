@@ -385,12 +385,50 @@ pub fn evaluate(manifest_path: &Path, out: &Path, folds: usize, samples: usize) 
         .map_err(err)?;
     let s = specificity(&model, &neutrals, &counts, samples, 1).map_err(err)?;
     write_curve_csv(&out.join("specificity.csv"), &s).map_err(err)?;
+    use super::plot::{Series, curves};
+    let (ci, ce) = (compactness(&model.identity), compactness(&model.expression));
+    curves(
+        &out.join("compactness.png"),
+        "Compactness",
+        "components",
+        "fraction of the variance retained",
+        &[
+            Series {
+                name: "identity",
+                points: &ci,
+            },
+            Series {
+                name: "expression",
+                points: &ce,
+            },
+        ],
+    )?;
+    curves(
+        &out.join("generalisation.png"),
+        &format!("Generalisation (leave one identity out, {folds} folds)"),
+        "identity components",
+        "mean vertex error (data units), ±1 sd",
+        &[Series {
+            name: "held-out faces",
+            points: &g,
+        }],
+    )?;
+    curves(
+        &out.join("specificity.png"),
+        &format!("Specificity ({samples} random faces)"),
+        "identity components",
+        "distance to the nearest training face, ±1 sd",
+        &[Series {
+            name: "random neutral faces",
+            points: &s,
+        }],
+    )?;
     for (name, c) in [("generalisation", &g), ("specificity", &s)] {
         let line: Vec<String> = c.iter().map(|p| format!("{}: {:.3}", p.components, p.mean)).collect();
         eprintln!("{name} (components: mean vertex error): {}", line.join(", "));
     }
     eprintln!(
-        "wrote compactness, generalisation and specificity CSVs to {}",
+        "wrote compactness, generalisation and specificity as CSV and PNG to {}",
         out.display()
     );
     Ok(())

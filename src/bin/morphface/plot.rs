@@ -1,0 +1,103 @@
+//! PNG line plots of curves over the number of components.
+
+use super::Result;
+use morphface::model::evaluate::CurvePoint;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// DejaVu Sans Mono (Bitstream Vera licence, data/fonts/LICENSE), registered once.
+fn register_font() -> Result<()> {
+    static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *FONT.get_or_init(|| {
+        plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            include_bytes!("../../../data/fonts/DejaVuSansMono.ttf"),
+        )
+        .is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err("the plot font could not be loaded".into())
+    }
+}
+
+/// One curve: its name and points (with a ±sd band when `sd > 0`).
+pub struct Series<'a> {
+    pub name: &'a str,
+    pub points: &'a [CurvePoint],
+}
+
+const COLOURS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+];
+
+/// Draws `series` into a 720 × 480 PNG at `path`.
+pub fn curves(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series]) -> Result<()> {
+    register_font()?;
+    let e = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let all = series.iter().flat_map(|s| s.points.iter());
+    let x_max = all.clone().map(|p| p.components as f64).fold(1.0, f64::max);
+    let y_max = all.map(|p| p.mean + p.sd).fold(0.0, f64::max).max(1e-12) * 1.05;
+    let root = BitMapBackend::new(path, (720, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0f64..x_max, 0f64..y_max)
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|x| e(&x))?;
+    for (i, s) in series.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        if s.points.iter().any(|p| p.sd > 0.0) {
+            let upper = s.points.iter().map(|p| (p.components as f64, p.mean + p.sd));
+            let lower = s
+                .points
+                .iter()
+                .rev()
+                .map(|p| (p.components as f64, (p.mean - p.sd).max(0.0)));
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    upper.chain(lower).collect::<Vec<_>>(),
+                    colour.mix(0.15),
+                )))
+                .map_err(|x| e(&x))?;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().map(|p| (p.components as f64, p.mean)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|x| e(&x))?
+            .label(s.name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+        chart
+            .draw_series(
+                s.points
+                    .iter()
+                    .map(|p| Circle::new((p.components as f64, p.mean), 3, colour.filled())),
+            )
+            .map_err(|x| e(&x))?;
+    }
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 14))
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.9))
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
