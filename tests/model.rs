@@ -596,3 +596,56 @@ fn model_space_icp_fits_a_raw_scan() {
         assert!(fit.corresponded.len() > 2000);
     }
 }
+
+#[test]
+fn compression_and_caricatures() {
+    use morphface::apps::{caricature, compress, compression_curve, decompress, model_caricature};
+    let (_, model) = training();
+    let faces: Vec<Vec<Point3<f64>>> = face_set(ict(), 900..904, &[Expression::Anger, Expression::Fear], 1.5, 4)
+        .into_iter()
+        .map(|f| f.positions)
+        .collect();
+    let curve = compression_curve(model, &faces, &[(5, 5), (10, 10), (20, 20), (40, 40)]).unwrap();
+    for p in &curve {
+        println!(
+            "{:2} + {:2} coefficients ({:3} bytes against {} for the f32 mesh): mean error {:.3} mm, largest {:.2} mm",
+            p.identity_coefficients,
+            p.expression_coefficients,
+            p.bytes,
+            12 * model.vertex_count(),
+            p.mean_error,
+            p.max_error
+        );
+    }
+    assert!(
+        curve.windows(2).all(|w| w[1].mean_error < w[0].mean_error),
+        "error falls with coefficients"
+    );
+    assert!(
+        curve[3].mean_error < 1.6,
+        "80 coefficients: {:.2} mm",
+        curve[3].mean_error
+    );
+    // Encoding is the least-squares projection: decoding it again changes nothing.
+    let c = compress(model, &faces[0], 40, 40).unwrap();
+    let decoded = decompress(model, &c).unwrap();
+    let again = decompress(model, &compress(model, &decoded, 40, 40).unwrap()).unwrap();
+    assert!(mean_distance(&decoded, &again, 0..decoded.len()) < 1e-6);
+    // Caricatures: k = 1 is the face, k = 0 the template, k = 2 doubles the difference.
+    let template = model.instance(&Coefficients::default()).unwrap();
+    let f = &faces[1];
+    assert!(mean_distance(&caricature(&template, f, 1.0).unwrap(), f, 0..f.len()) < 1e-12);
+    let double = caricature(&template, f, 2.0).unwrap();
+    let d1 = mean_distance(f, &template, 0..f.len());
+    let d2 = mean_distance(&double, &template, 0..f.len());
+    assert!((d2 - 2.0 * d1).abs() < 1e-9);
+    assert!(caricature(&template, &f[..5], 2.0).is_err());
+    let c = compress(model, f, 40, 40).unwrap();
+    let exaggerated = model_caricature(&c, 1.5);
+    assert_eq!(exaggerated.expression, c.expression);
+    assert!((exaggerated.identity[0] - 1.5 * c.identity[0]).abs() < 1e-12);
+    // Landmarks of an instance are its landmark vertices.
+    let lm = model.landmark_positions(&c).unwrap();
+    let inst = model.instance(&c).unwrap();
+    assert_eq!(lm[30], inst[model.landmarks[30] as usize]);
+}

@@ -105,13 +105,16 @@ pub fn compress(
     identity: usize,
     expression: usize,
 ) -> Result<Coefficients, ModelError> {
-    let scale = model
-        .identity
-        .standard_deviations()
-        .first()
-        .copied()
-        .unwrap_or(1.0)
-        .max(1e-12);
+    // The prior's shrinkage of a component is σ_j² / (σ_j² + σ²): with σ a
+    // thousandth of the smallest σ_j used, every kept coefficient is exact
+    // to 1e-6 while the system stays regularised.
+    let sd = |s: &crate::model::Subspace, k: usize| s.standard_deviations().into_iter().take(k).collect::<Vec<_>>();
+    let scale = sd(&model.identity, identity)
+        .into_iter()
+        .chain(sd(&model.expression, expression))
+        .filter(|&s| s > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let scale = if scale.is_finite() { scale } else { 1.0 };
     let fit = fit_mesh(
         model,
         face,
@@ -119,7 +122,7 @@ pub fn compress(
         &FitOptions {
             identity_components: Some(identity),
             expression_components: Some(expression),
-            noise_sd: Some(1e-4 * scale),
+            noise_sd: Some(1e-3 * scale),
             ..FitOptions::default()
         },
     )?;
