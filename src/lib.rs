@@ -28,6 +28,7 @@ pub mod mesh;
 pub mod model;
 pub mod parallel;
 pub mod register;
+pub mod render;
 pub mod rigid;
 pub mod spatial;
 pub mod synth;

@@ -11,6 +11,7 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod batch;
 mod model;
 mod plot;
 
@@ -177,6 +178,70 @@ enum Command {
         detail_mm: f64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+    },
+    /// Registers every scan of a manifest (CSV with the header
+    /// `scan,landmarks,identity,expression`, paths relative to the manifest),
+    /// several at once, with a progress bar. Writes OUT/registered/NAME.ply,
+    /// NAME.corresponded.txt, OUT/logs/NAME.json (the report; written last,
+    /// it marks the scan done), a metrics table OUT/metrics.csv and a
+    /// manifest OUT/registered.csv for build-model. A failing scan is logged
+    /// (OUT/logs/NAME.error.txt) and skipped; a rerun redoes only the scans
+    /// without a report; `--shard K/N` takes every N-th row from the K-th,
+    /// so N machines split a set with no coordination (their outputs and
+    /// tables, suffixed `.shard-K-of-N`, together are the unsharded run's).
+    ///
+    /// Example: morphface batch --manifest scans.csv --out registered/ --shard 1/4
+    Batch {
+        #[arg(long)]
+        manifest: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// `K/N`: this machine's part, K in 1..=N.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Scans registered at once (0: half the cores, at least 1).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// laplacian (default) or nicp.
+        #[arg(long, default_value = "laplacian")]
+        method: String,
+        /// No progress bar (logs only).
+        #[arg(long)]
+        no_progress: bool,
+    },
+    /// Draws meshes side by side into a PNG, shaded from a chosen view, each
+    /// optionally coloured by per-vertex values (an error heatmap, posterior
+    /// standard deviations, a 0/1 correspondence mask) with a colour bar.
+    /// All panels are framed as the first mesh.
+    ///
+    /// Example: morphface render --mesh scan.ply --title scan --mesh reg.ply --title registered --mesh reg.ply --title "error (mm)" --scalar 3:error.txt --out panel.png
+    Render {
+        /// A mesh per panel (repeat).
+        #[arg(long = "mesh", required = true)]
+        meshes: Vec<PathBuf>,
+        /// A title per panel (repeat; default: the file name).
+        #[arg(long = "title")]
+        titles: Vec<String>,
+        /// `PANEL:FILE`: colour panel PANEL (1-based) by FILE's values, one per vertex per line.
+        #[arg(long = "scalar")]
+        scalars: Vec<String>,
+        /// Colour range `LOW,HIGH` (default: 0 to the 95th percentile of the values).
+        #[arg(long)]
+        range: Option<String>,
+        /// The colour bar's label.
+        #[arg(long, default_value = "value")]
+        scalar_label: String,
+        /// Camera rotation about the vertical axis, degrees (0: frontal for the ICT template's frame).
+        #[arg(long, default_value_t = 0.0)]
+        yaw: f64,
+        /// Camera rotation about the horizontal axis, degrees.
+        #[arg(long, default_value_t = 0.0)]
+        pitch: f64,
+        /// Panel width in pixels.
+        #[arg(long, default_value_t = 420)]
+        size: usize,
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Builds the two-PCA morphable model from registered faces: identity
     /// PCA on the neutral faces, expression PCA on each expressive face's
@@ -380,6 +445,7 @@ fn main() -> ExitCode {
             corresponded.as_deref(),
             no_prior,
             &method,
+            false,
         ),
         Command::MakePrior {
             model,
@@ -418,6 +484,35 @@ fn main() -> ExitCode {
                 noise_mm,
             },
             seed,
+        ),
+        Command::Batch {
+            manifest,
+            out,
+            shard,
+            jobs,
+            method,
+            no_progress,
+        } => batch::run(&manifest, &out, shard.as_deref(), jobs, &method, !no_progress),
+        Command::Render {
+            meshes,
+            titles,
+            scalars,
+            range,
+            scalar_label,
+            yaw,
+            pitch,
+            size,
+            out,
+        } => render_command(
+            &meshes,
+            &titles,
+            &scalars,
+            range.as_deref(),
+            &scalar_label,
+            yaw,
+            pitch,
+            size,
+            &out,
         ),
         Command::SynthFaces {
             model: m,
@@ -939,6 +1034,7 @@ fn register(
     corresponded: Option<&Path>,
     no_prior: bool,
     method: &str,
+    quiet: bool,
 ) -> Result<()> {
     use morphface::model::prior::ShapePrior;
     use morphface::register::{Method, RegistrationOptions, Template, register_with_prior};
@@ -1027,6 +1123,9 @@ fn register(
         io::write_atomically(path, |w| w.write_all(json.as_bytes()).map_err(io::IoError::stream))
             .map_err(|e| e.to_string())?;
     }
+    if quiet {
+        return Ok(());
+    }
     eprintln!(
         "registered {} -> {}: {} corresponded vertices, feature-point error {:.3} ({:.2} % IOD), point-to-surface mean {:.4} ({:.2} % IOD), {:.2} s",
         scan_path.display(),
@@ -1038,5 +1137,78 @@ fn register(
         r.metrics.point_to_surface_percent_iod,
         r.timings.total
     );
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)] // one argument per CLI flag
+fn render_command(
+    meshes: &[PathBuf],
+    titles: &[String],
+    scalars: &[String],
+    range: Option<&str>,
+    label: &str,
+    yaw: f64,
+    pitch: f64,
+    size: usize,
+    out: &Path,
+) -> Result<()> {
+    if !(64..=4096).contains(&size) {
+        return Err(format!("--size must be in 64..=4096 pixels, got {size}"));
+    }
+    let mut panels = Vec::new();
+    for (i, m) in meshes.iter().enumerate() {
+        let mesh = load(m)?;
+        let title = titles.get(i).cloned().unwrap_or_else(|| {
+            m.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        });
+        panels.push(plot::Panel {
+            mesh,
+            title,
+            values: None,
+        });
+    }
+    let mut all = Vec::new();
+    for s in scalars {
+        let (panel, file) = s
+            .split_once(':')
+            .ok_or_else(|| format!("--scalar takes PANEL:FILE, got '{s}'"))?;
+        let k: usize = panel
+            .parse()
+            .ok()
+            .filter(|&k| k >= 1 && k <= panels.len())
+            .ok_or_else(|| format!("--scalar panel '{panel}' is not in 1..={}", panels.len()))?;
+        let text = std::fs::read_to_string(file).map_err(|e| format!("{file}: {e}"))?;
+        let values: Vec<f64> = text
+            .split_whitespace()
+            .map(|t| t.parse::<f64>().map_err(|_| format!("{file}: '{t}' is not a number")))
+            .collect::<Result<_>>()?;
+        let n = panels[k - 1].mesh.vertex_count();
+        if values.len() != n {
+            return Err(format!(
+                "{file}: {} values for the {n} vertices of panel {k}",
+                values.len()
+            ));
+        }
+        all.extend(values.iter().copied().filter(|v| v.is_finite()));
+        panels[k - 1].values = Some(values);
+    }
+    let range = match range {
+        Some(r) => {
+            let v: Vec<f64> = r.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+            match v[..] {
+                [lo, hi] if lo.is_finite() && hi.is_finite() && hi > lo => [lo, hi],
+                _ => return Err(format!("--range takes LOW,HIGH with LOW < HIGH, got '{r}'")),
+            }
+        }
+        None => {
+            all.sort_by(f64::total_cmp);
+            let hi = all.get((all.len() as f64 * 0.95) as usize).copied().unwrap_or(1.0);
+            [0.0, if hi > 0.0 { hi } else { 1.0 }]
+        }
+    };
+    plot::render_panels(out, &panels, range, label, yaw, pitch, size)?;
+    eprintln!("rendered {} panel(s) to {}", panels.len(), out.display());
     Ok(())
 }

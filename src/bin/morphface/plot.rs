@@ -101,3 +101,103 @@ pub fn curves(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[
     root.present().map_err(|x| e(&x))?;
     Ok(())
 }
+
+/// One panel of a rendering: a mesh, a title, optional per-vertex values.
+pub struct Panel {
+    pub mesh: morphface::mesh::TriMesh,
+    pub title: String,
+    pub values: Option<Vec<f64>>,
+}
+
+/// Renders `panels` side by side (all framed as the first one, so they share
+/// a scale), with titles and, when a panel is coloured, a colour bar for
+/// `range` labelled `label`; writes a PNG.
+pub fn render_panels(
+    path: &Path,
+    panels: &[Panel],
+    range: [f64; 2],
+    label: &str,
+    yaw_deg: f64,
+    pitch_deg: f64,
+    size: usize,
+) -> Result<()> {
+    use morphface::render::{Image, RenderOptions, ScalarColouring, colour_map, render};
+    register_font()?;
+    let (pw, ph, title_h) = (size, size * 7 / 6, 40);
+    let bar_w = if panels.iter().any(|p| p.values.is_some()) {
+        110
+    } else {
+        0
+    };
+    let (w, h) = (pw * panels.len() + bar_w, ph + title_h);
+    let mut canvas = Image::new(w, h, [255, 255, 255]);
+    let frame = panels.first().map(|p| p.mesh.positions.clone()).unwrap_or_default();
+    for (i, p) in panels.iter().enumerate() {
+        let img = render(
+            &p.mesh,
+            &RenderOptions {
+                width: pw,
+                height: ph,
+                yaw_deg,
+                pitch_deg,
+                colouring: p.values.as_ref().map(|v| ScalarColouring { values: v, range }),
+                frame: Some(&frame),
+                ..Default::default()
+            },
+        );
+        canvas.blit(&img, i * pw, title_h);
+    }
+    if bar_w > 0 {
+        let (x0, y0, bh) = (pw * panels.len() + 20, title_h + 30, ph - 80);
+        for y in 0..bh {
+            let c = colour_map(1.0 - y as f64 / (bh - 1).max(1) as f64);
+            for x in x0..x0 + 22 {
+                let s = 3 * ((y0 + y) * w + x);
+                canvas.rgb[s..s + 3].copy_from_slice(&c);
+            }
+        }
+    }
+    {
+        let e = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+        let root = BitMapBackend::with_buffer(&mut canvas.rgb, (w as u32, h as u32)).into_drawing_area();
+        for (i, p) in panels.iter().enumerate() {
+            root.draw(&Text::new(
+                p.title.clone(),
+                ((i * pw + 12) as i32, 10),
+                ("sans-serif", 20),
+            ))
+            .map_err(|x| e(&x))?;
+        }
+        if bar_w > 0 {
+            let (x0, y0, bh) = ((pw * panels.len() + 20) as i32, (title_h + 30) as i32, (ph - 80) as i32);
+            let fmt = |v: f64| {
+                if v.abs() >= 100.0 {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v:.2}")
+                }
+            };
+            root.draw(&Text::new(fmt(range[1]), (x0 + 26, y0 - 6), ("sans-serif", 14)))
+                .map_err(|x| e(&x))?;
+            root.draw(&Text::new(fmt(range[0]), (x0 + 26, y0 + bh - 8), ("sans-serif", 14)))
+                .map_err(|x| e(&x))?;
+            root.draw(&Text::new(label.to_string(), (x0 - 12, y0 - 26), ("sans-serif", 13)))
+                .map_err(|x| e(&x))?;
+            root.present().map_err(|x| e(&x))?;
+        } else {
+            root.present().map_err(|x| e(&x))?;
+        }
+    }
+    let tmp = path.with_extension("png.partial");
+    image::save_buffer_with_format(
+        &tmp,
+        &canvas.rgb,
+        w as u32,
+        h as u32,
+        image::ColorType::Rgb8,
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(())
+}

@@ -1,0 +1,261 @@
+//! Batch registration from a manifest: parallel, resumable, shardable.
+
+use super::Result;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Row {
+    index: usize,
+    scan: PathBuf,
+    landmarks: PathBuf,
+    identity: String,
+    expression: String,
+}
+
+impl Row {
+    /// The output name: row number, identity and expression, file-system safe.
+    fn name(&self) -> String {
+        let clean = |s: &str| -> String {
+            s.chars()
+                .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' })
+                .collect()
+        };
+        format!(
+            "{:05}_{}_{}",
+            self.index + 1,
+            clean(&self.identity),
+            clean(&self.expression)
+        )
+    }
+}
+
+fn read_rows(path: &Path) -> Result<Vec<Row>> {
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let headers = reader
+        .headers()
+        .map_err(|e| format!("{}: {e}", path.display()))?
+        .clone();
+    let column = |name: &str| -> Result<usize> {
+        headers.iter().position(|h| h == name).ok_or_else(|| {
+            format!(
+                "{}: no '{name}' column (the header must be scan,landmarks,identity,expression)",
+                path.display()
+            )
+        })
+    };
+    let (s, l, i, e) = (
+        column("scan")?,
+        column("landmarks")?,
+        column("identity")?,
+        column("expression")?,
+    );
+    let mut rows = Vec::new();
+    for (index, record) in reader.records().enumerate() {
+        let r = record.map_err(|e| format!("{}: {e}", path.display()))?;
+        let field = |k: usize| r.get(k).unwrap_or("").to_string();
+        rows.push(Row {
+            index,
+            scan: base.join(field(s)),
+            landmarks: base.join(field(l)),
+            identity: field(i),
+            expression: field(e),
+        });
+    }
+    Ok(rows)
+}
+
+/// `K/N` → (K − 1, N).
+fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let bad = || format!("--shard takes K/N with 1 <= K <= N, got '{s}'");
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let (k, n): (usize, usize) = (
+        k.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if k == 0 || n == 0 || k > n {
+        return Err(bad());
+    }
+    Ok((k - 1, n))
+}
+
+#[derive(Serialize)]
+struct MetricsRow {
+    name: String,
+    scan: String,
+    identity: String,
+    expression: String,
+    status: String,
+    corresponded: u64,
+    feature_point_error_percent_iod: f64,
+    point_to_surface_percent_iod: f64,
+    seconds: f64,
+}
+
+pub fn run(manifest: &Path, out: &Path, shard: Option<&str>, jobs: usize, method: &str, progress: bool) -> Result<()> {
+    if !matches!(method, "laplacian" | "nicp") {
+        return Err(format!("unknown method '{method}' (laplacian, nicp)"));
+    }
+    let rows = read_rows(manifest)?;
+    let (part, parts) = match shard {
+        Some(s) => parse_shard(s)?,
+        None => (0, 1),
+    };
+    let mine: Vec<&Row> = rows.iter().filter(|r| r.index % parts == part).collect();
+    let (reg_dir, log_dir) = (out.join("registered"), out.join("logs"));
+    for d in [&reg_dir, &log_dir] {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    let done = |r: &Row| {
+        log_dir.join(format!("{}.json", r.name())).exists() && reg_dir.join(format!("{}.ply", r.name())).exists()
+    };
+    let todo: Vec<&Row> = mine.iter().copied().filter(|r| !done(r)).collect();
+    let jobs = if jobs == 0 {
+        (std::thread::available_parallelism().map_or(2, |n| n.get()) / 2).max(1)
+    } else {
+        jobs
+    };
+    eprintln!(
+        "batch: {} scans in the manifest, {} in this shard, {} already done, {} to register ({} at once)",
+        rows.len(),
+        mine.len(),
+        mine.len() - todo.len(),
+        todo.len(),
+        jobs
+    );
+    let bar = if progress {
+        let b = indicatif::ProgressBar::new(todo.len() as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} scans  {per_sec}  elapsed {elapsed_precise}  left {eta_precise}  {msg}",
+            )
+            .expect("a valid template"),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let next = AtomicUsize::new(0);
+    let failures = Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.min(todo.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(row) = todo.get(i) else { break };
+                    let name = row.name();
+                    let mesh = reg_dir.join(format!("{name}.ply"));
+                    let corr = reg_dir.join(format!("{name}.corresponded.txt"));
+                    let report = log_dir.join(format!("{name}.json"));
+                    let error_file = log_dir.join(format!("{name}.error.txt"));
+                    // The report goes last: written (atomically) only once the mesh is complete.
+                    let tmp_report = log_dir.join(format!("{name}.json.pending"));
+                    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        super::register(
+                            &row.scan,
+                            &row.landmarks,
+                            &mesh,
+                            None,
+                            None,
+                            Some(&tmp_report),
+                            Some(&corr),
+                            false,
+                            method,
+                            true,
+                        )
+                    }))
+                    .unwrap_or_else(|_| Err("internal error (panic) while registering".into()));
+                    match result.and_then(|()| {
+                        std::fs::rename(&tmp_report, &report).map_err(|e| format!("{}: {e}", report.display()))
+                    }) {
+                        Ok(()) => {
+                            let _ = std::fs::remove_file(&error_file);
+                        }
+                        Err(message) => {
+                            let _ = std::fs::remove_file(&tmp_report);
+                            let _ = std::fs::write(&error_file, format!("{}: {message}\n", row.scan.display()));
+                            bar.suspend(|| eprintln!("failed: {} ({}): {message}", name, row.scan.display()));
+                            failures.lock().expect("unpoisoned").push(name);
+                        }
+                    }
+                    bar.inc(1);
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    // Tables over the whole shard (this run's scans and earlier ones).
+    let suffix = if parts > 1 {
+        format!(".shard-{}-of-{parts}", part + 1)
+    } else {
+        String::new()
+    };
+    let mut metrics = csv::Writer::from_writer(Vec::new());
+    let mut registered = String::from("mesh,identity,expression\n");
+    let mut ok = 0;
+    for r in &mine {
+        let name = r.name();
+        let report = log_dir.join(format!("{name}.json"));
+        let row = match std::fs::read_to_string(&report)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        {
+            Some(v) => {
+                ok += 1;
+                registered.push_str(&format!("registered/{name}.ply,{},{}\n", r.identity, r.expression));
+                MetricsRow {
+                    name,
+                    scan: r.scan.display().to_string(),
+                    identity: r.identity.clone(),
+                    expression: r.expression.clone(),
+                    status: "ok".into(),
+                    corresponded: v["corresponded_vertices"].as_u64().unwrap_or(0),
+                    feature_point_error_percent_iod: v["metrics"]["feature_point_error_percent_iod"]
+                        .as_f64()
+                        .unwrap_or(f64::NAN),
+                    point_to_surface_percent_iod: v["metrics"]["point_to_surface_percent_iod"]
+                        .as_f64()
+                        .unwrap_or(f64::NAN),
+                    seconds: v["timings"]["total"].as_f64().unwrap_or(f64::NAN),
+                }
+            }
+            None => MetricsRow {
+                name,
+                scan: r.scan.display().to_string(),
+                identity: r.identity.clone(),
+                expression: r.expression.clone(),
+                status: "failed".into(),
+                corresponded: 0,
+                feature_point_error_percent_iod: f64::NAN,
+                point_to_surface_percent_iod: f64::NAN,
+                seconds: f64::NAN,
+            },
+        };
+        metrics.serialize(row).map_err(|e| e.to_string())?;
+    }
+    let table = metrics.into_inner().map_err(|e| e.to_string())?;
+    let write = |path: PathBuf, bytes: &[u8]| -> Result<()> {
+        morphface::io::write_atomically(&path, |w| w.write_all(bytes).map_err(morphface::io::IoError::stream))
+            .map_err(|e| e.to_string())
+    };
+    write(out.join(format!("metrics{suffix}.csv")), &table)?;
+    write(out.join(format!("registered{suffix}.csv")), registered.as_bytes())?;
+    let failed = failures.into_inner().expect("unpoisoned");
+    eprintln!(
+        "batch: {ok} of {} scans registered, {} failed this run{}; tables in {}",
+        mine.len(),
+        failed.len(),
+        if failed.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", failed.join(", "))
+        },
+        out.display()
+    );
+    Ok(())
+}
