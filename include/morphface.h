@@ -369,6 +369,11 @@ typedef struct mf_model_build_options {
    * 0 = the neutral face); 1: at the mean offset (a plain PCA of the offsets).
    */
   int32_t expression_centred_at_mean;
+  /**
+   * Procrustes alignment of the faces first: 0 none (they share a frame),
+   * 1 rigid, 2 similarity (one size, e.g. faces in different units).
+   */
+  int32_t alignment;
 } mf_model_build_options;
 
 /**
@@ -1071,7 +1076,7 @@ mf_status mf_mesh_laplacian(const struct mf_mesh *mesh,
 
 /**
  * Fills `options` with the defaults: 40 + 40 components, automatic method,
- * expression origin at the neutral face.
+ * expression origin at the neutral face, no alignment.
  *
  * # Safety
  * `options` writable.

@@ -649,3 +649,60 @@ fn compression_and_caricatures() {
     let inst = model.instance(&c).unwrap();
     assert_eq!(lm[30], inst[model.landmarks[30] as usize]);
 }
+
+#[test]
+fn procrustes_alignment_undoes_poses() {
+    use morphface::model::build::Alignment;
+    let faces = face_set(ict(), 300..320, &[Expression::Neutral, Expression::Happy], 1.5, 6);
+    // Procrustes alignment does not depend on where the faces start.
+    let reference = build(
+        &faces,
+        &BuildOptions {
+            alignment: Alignment::Rigid,
+            ..Default::default()
+        },
+    );
+    // Every face in its own pose (the first neutral face stays: it anchors the frame).
+    let moved: Vec<SyntheticFace> = faces
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let k = i as f64;
+            let r =
+                nalgebra::Rotation3::from_euler_angles(0.1 * (k * 1.3).sin(), 0.2 * (k * 0.7).cos(), 0.05 * k.sin());
+            let t = nalgebra::Vector3::new(30.0 * k.sin(), -10.0 * k, 200.0);
+            SyntheticFace {
+                identity: f.identity,
+                expression: f.expression,
+                positions: if i == 0 {
+                    f.positions.clone()
+                } else {
+                    f.positions.iter().map(|p| Point3::from(r * p.coords + t)).collect()
+                },
+            }
+        })
+        .collect();
+    let unaligned = build(&moved, &BuildOptions::default());
+    let aligned = build(
+        &moved,
+        &BuildOptions {
+            alignment: Alignment::Rigid,
+            ..Default::default()
+        },
+    );
+    let rel = |m: &MorphableModel| {
+        (m.identity.variances[0] - reference.identity.variances[0]).abs() / reference.identity.variances[0]
+    };
+    println!(
+        "first identity variance off by {:.1e} aligned, {:.1e} unaligned",
+        rel(&aligned),
+        rel(&unaligned)
+    );
+    assert!(rel(&aligned) < 1e-6, "aligned: {:.3}", rel(&aligned));
+    assert!(rel(&unaligned) > 1.0, "poses dominate the unaligned model");
+    let cos = principal_cosines(&aligned.identity, 5, &reference.identity, 5);
+    assert!(
+        cos[4] > 1.0 - 1e-9,
+        "leading identity subspace after alignment: {cos:?}"
+    );
+}

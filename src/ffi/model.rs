@@ -71,10 +71,13 @@ pub struct mf_model_build_options {
     /// 0: the expression subspace is centred at the zero offset (coefficients
     /// 0 = the neutral face); 1: at the mean offset (a plain PCA of the offsets).
     pub expression_centred_at_mean: i32,
+    /// Procrustes alignment of the faces first: 0 none (they share a frame),
+    /// 1 rigid, 2 similarity (one size, e.g. faces in different units).
+    pub alignment: i32,
 }
 
 /// Fills `options` with the defaults: 40 + 40 components, automatic method,
-/// expression origin at the neutral face.
+/// expression origin at the neutral face, no alignment.
 ///
 /// # Safety
 /// `options` writable.
@@ -90,6 +93,7 @@ pub unsafe extern "C" fn mf_model_build_options_default(options: *mut mf_model_b
                 retained_variance: 0.0,
                 method: MF_PCA_AUTO,
                 expression_centred_at_mean: 0,
+                alignment: 0,
             }
         };
         Ok(())
@@ -175,6 +179,16 @@ pub unsafe extern "C" fn mf_model_build(
                     power_iterations: 3,
                 },
                 m => return Err(FfiError::invalid(format!("unknown method {m} (MF_PCA_*)"))),
+            };
+            opts.alignment = match o.alignment {
+                0 => crate::model::Alignment::None,
+                1 => crate::model::Alignment::Rigid,
+                2 => crate::model::Alignment::Similarity,
+                a => {
+                    return Err(FfiError::invalid(format!(
+                        "unknown alignment {a} (0 none, 1 rigid, 2 similarity)"
+                    )));
+                }
             };
             opts.expression_origin = if o.expression_centred_at_mean != 0 {
                 ExpressionOrigin::Mean

@@ -55,6 +55,19 @@ pub enum ExpressionOrigin {
     Mean,
 }
 
+/// How the training faces are brought into one frame before the PCA.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Alignment {
+    /// Used as given (they already share a frame).
+    None,
+    /// Generalised Procrustes: rotation and translation of every face onto
+    /// the mean neutral face (iterated from the first neutral face).
+    Rigid,
+    /// As `Rigid` with a scale per face: faces in different units or of
+    /// different sizes come to one size (size then leaves the model).
+    Similarity,
+}
+
 /// Settings of [`build_model`].
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct BuildOptions {
@@ -62,6 +75,9 @@ pub struct BuildOptions {
     pub expression: Truncation,
     pub method: PcaMethod,
     pub expression_origin: ExpressionOrigin,
+    /// Procrustes alignment of the faces first (the model is in the frame of
+    /// the mean neutral face, which starts at the first neutral face's).
+    pub alignment: Alignment,
     /// Samples loaded and processed together.
     pub block_size: usize,
     /// Samples are held in memory (read once) while they take at most this
@@ -80,6 +96,7 @@ impl Default for BuildOptions {
             expression: Truncation::Count(40),
             method: PcaMethod::Auto,
             expression_origin: ExpressionOrigin::Neutral,
+            alignment: Alignment::None,
             block_size: 256,
             memory_budget: 2 << 30,
             seed: 1,
@@ -161,7 +178,7 @@ pub fn build_model(
     if d == 0 {
         return Err(ModelError::Training("the first neutral face has no vertices".into()));
     }
-    let checked = |i: usize| -> Result<Vec<f64>, ModelError> {
+    let raw = |i: usize| -> Result<Vec<Point3<f64>>, ModelError> {
         let p = load(i)?;
         if 3 * p.len() != d {
             return Err(ModelError::Training(format!(
@@ -172,6 +189,14 @@ pub fn build_model(
         }
         if p.iter().any(|q| !q.iter().all(|x| x.is_finite())) {
             return Err(ModelError::Training(format!("face {i} has a non-finite coordinate")));
+        }
+        Ok(p)
+    };
+    let transforms = align_faces(faces.len(), &neutrals, &raw, options.alignment)?;
+    let checked = |i: usize| -> Result<Vec<f64>, ModelError> {
+        let mut p = raw(i)?;
+        if let Some(t) = &transforms {
+            p.iter_mut().for_each(|q| *q = t[i].apply(q));
         }
         Ok(super::morphable::to_coordinates(&p))
     };
@@ -247,6 +272,50 @@ struct PcaStats {
     retained: f64,
     method: &'static str,
     passes: usize,
+}
+
+/// Per face, the transform onto the mean neutral face (generalised
+/// Procrustes, two rounds from the first neutral face), or `None` unaligned.
+fn align_faces(
+    count: usize,
+    neutrals: &[usize],
+    raw: &(dyn Fn(usize) -> Result<Vec<Point3<f64>>, ModelError> + Sync),
+    alignment: Alignment,
+) -> Result<Option<Vec<crate::rigid::Similarity>>, ModelError> {
+    let with_scale = match alignment {
+        Alignment::None => return Ok(None),
+        Alignment::Rigid => false,
+        Alignment::Similarity => true,
+    };
+    let fit = |i: usize, reference: &[Point3<f64>]| -> Result<crate::rigid::Similarity, ModelError> {
+        crate::rigid::umeyama(&raw(i)?, reference, None, with_scale)
+            .map_err(|e| ModelError::Training(format!("aligning face {i}: {e}")))
+    };
+    let mut reference = raw(neutrals[0])?;
+    for _ in 0..2 {
+        let moved: Vec<Result<Vec<Point3<f64>>, ModelError>> = crate::parallel::install(|| {
+            neutrals
+                .par_iter()
+                .map(|&i| {
+                    let t = fit(i, &reference)?;
+                    Ok(raw(i)?.iter().map(|p| t.apply(p)).collect())
+                })
+                .collect()
+        });
+        let mut mean = vec![nalgebra::Vector3::zeros(); reference.len()];
+        for m in moved {
+            for (a, p) in mean.iter_mut().zip(m?) {
+                *a += p.coords;
+            }
+        }
+        reference = mean
+            .into_iter()
+            .map(|a| Point3::from(a / neutrals.len() as f64))
+            .collect();
+    }
+    let all: Vec<Result<crate::rigid::Similarity, ModelError>> =
+        crate::parallel::install(|| (0..count).into_par_iter().map(|i| fit(i, &reference)).collect());
+    Ok(Some(all.into_iter().collect::<Result<_, _>>()?))
 }
 
 /// The principal subspace of `count` samples `row(r)` of dimension `d`,

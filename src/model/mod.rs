@@ -12,6 +12,8 @@ pub mod ict;
 pub mod morphable;
 pub mod prior;
 
-pub use build::{BuildOptions, BuildReport, ExpressionOrigin, PcaMethod, TrainingFace, Truncation, build_model};
+pub use build::{
+    Alignment, BuildOptions, BuildReport, ExpressionOrigin, PcaMethod, TrainingFace, Truncation, build_model,
+};
 pub use fit::{FitOptions, ModelFit, fit_mesh};
 pub use morphable::{Coefficients, ModelError, MorphableModel, Subspace};

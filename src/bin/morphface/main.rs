@@ -209,6 +209,41 @@ enum Command {
         #[arg(long)]
         no_progress: bool,
     },
+    /// Per-vertex distances of a mesh from a reference: to the vertex of the
+    /// same index when both share a topology (e.g. a registration against
+    /// its ground truth), else (or with --surface) to the reference's
+    /// surface. Writes one distance per line; prints mean, median and max.
+    ///
+    /// Example: morphface compare --mesh registered.ply --reference truth.ply --out error.txt
+    Compare {
+        #[arg(long)]
+        mesh: PathBuf,
+        #[arg(long)]
+        reference: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Distance to the reference surface even when the topologies match.
+        #[arg(long)]
+        surface: bool,
+        /// Multiply the distances (e.g. 1000 for metres to millimetres).
+        #[arg(long, default_value_t = 1.0)]
+        scale: f64,
+    },
+    /// A caricature of a face in the model's topology: the model is fitted
+    /// (with a pose), its identity's distance from the mean face scaled by
+    /// FACTOR, its expression kept, and the face written in the input's frame.
+    ///
+    /// Example: morphface caricature --model model.npz --mesh registered.ply --factor 1.8 --out caricature.ply
+    Caricature {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        mesh: PathBuf,
+        #[arg(long, default_value_t = 1.8)]
+        factor: f64,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Draws meshes side by side into a PNG, shaded from a chosen view, each
     /// optionally coloured by per-vertex values (an error heatmap, posterior
     /// standard deviations, a 0/1 correspondence mask) with a colour bar.
@@ -271,6 +306,10 @@ enum Command {
         /// Landmark vertex indices, one per line (default: the ICT template's when the topology is ICT's).
         #[arg(long)]
         landmarks: Option<PathBuf>,
+        /// Procrustes alignment of the faces first: none (they share a frame), rigid, or
+        /// similarity (also one size: for faces in different units).
+        #[arg(long, default_value = "rigid")]
+        align: String,
         /// Faces are held in memory up to this many MiB (as f64) and streamed from disk beyond.
         #[arg(long, default_value_t = 2048)]
         memory_budget_mib: usize,
@@ -303,9 +342,10 @@ enum Command {
         /// Write the posterior standard deviation of every vertex, one per line.
         #[arg(long)]
         uncertainty: Option<PathBuf>,
-        /// Also fit a similarity pose (the mesh is in another frame than the model).
+        /// Do not fit a pose (rotation and translation; scale from the mean
+        /// face's alignment): the mesh is already in the model's frame.
         #[arg(long)]
-        rigid: bool,
+        no_pose: bool,
         /// Down-weight outlying vertices (Huber, then Tukey's biweight).
         #[arg(long)]
         robust: bool,
@@ -335,9 +375,10 @@ enum Command {
         /// Rings of observed vertices over which registered and model faces are blended.
         #[arg(long, default_value_t = 4)]
         blend_rings: usize,
-        /// Also fit a similarity pose (the mesh is in the scan's frame, not the model's).
+        /// Do not fit a pose (rotation and translation; scale from the mean
+        /// face's alignment): the mesh is already in the model's frame.
         #[arg(long)]
-        rigid: bool,
+        no_pose: bool,
         #[arg(long)]
         report: Option<PathBuf>,
         #[arg(long)]
@@ -493,6 +534,19 @@ fn main() -> ExitCode {
             method,
             no_progress,
         } => batch::run(&manifest, &out, shard.as_deref(), jobs, &method, !no_progress),
+        Command::Compare {
+            mesh,
+            reference,
+            out,
+            surface,
+            scale,
+        } => compare(&mesh, &reference, &out, surface, scale),
+        Command::Caricature {
+            model: m,
+            mesh,
+            factor,
+            out,
+        } => model::caricature(&m, &mesh, factor, &out),
         Command::Render {
             meshes,
             titles,
@@ -538,6 +592,7 @@ fn main() -> ExitCode {
             retained_variance,
             method,
             landmarks,
+            align,
             memory_budget_mib,
             report,
             json,
@@ -550,6 +605,7 @@ fn main() -> ExitCode {
             method: &method,
             landmarks: landmarks.as_deref(),
             memory_budget: memory_budget_mib << 20,
+            align: &align,
             report: report.as_deref(),
             json,
         }),
@@ -560,7 +616,7 @@ fn main() -> ExitCode {
             out,
             report,
             uncertainty,
-            rigid,
+            no_pose,
             robust,
             identity_components,
             expression_components,
@@ -572,7 +628,7 @@ fn main() -> ExitCode {
             out: &out,
             report: report.as_deref(),
             uncertainty: uncertainty.as_deref(),
-            rigid,
+            rigid: !no_pose,
             robust,
             identity_components,
             expression_components,
@@ -585,7 +641,7 @@ fn main() -> ExitCode {
             observed,
             out,
             blend_rings,
-            rigid,
+            no_pose,
             report,
             uncertainty,
             json,
@@ -596,7 +652,7 @@ fn main() -> ExitCode {
             out: &out,
             report: report.as_deref(),
             uncertainty: uncertainty.as_deref(),
-            rigid,
+            rigid: !no_pose,
             robust: false,
             identity_components: None,
             expression_components: None,
@@ -1210,5 +1266,42 @@ fn render_command(
     };
     plot::render_panels(out, &panels, range, label, yaw, pitch, size)?;
     eprintln!("rendered {} panel(s) to {}", panels.len(), out.display());
+    Ok(())
+}
+
+fn compare(mesh: &Path, reference: &Path, out: &Path, surface: bool, scale: f64) -> Result<()> {
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(format!("--scale must be positive, got {scale}"));
+    }
+    let m = load(mesh)?;
+    let r = load(reference)?;
+    let distances: Vec<f64> = if !surface && m.vertex_count() == r.vertex_count() {
+        m.positions
+            .iter()
+            .zip(&r.positions)
+            .map(|(a, b)| scale * (a - b).norm())
+            .collect()
+    } else {
+        let index = morphface::spatial::SurfaceIndex::new(&r).map_err(|e| format!("{}: {e}", reference.display()))?;
+        index
+            .closest_points(&m.positions, f64::INFINITY)
+            .into_iter()
+            .map(|h| h.map_or(f64::NAN, |h| scale * h.distance))
+            .collect()
+    };
+    let text: String = distances.iter().map(|d| format!("{d}\n")).collect();
+    io::write_atomically(out, |w| w.write_all(text.as_bytes()).map_err(io::IoError::stream))
+        .map_err(|e| e.to_string())?;
+    let mut sorted: Vec<f64> = distances.iter().copied().filter(|d| d.is_finite()).collect();
+    sorted.sort_by(f64::total_cmp);
+    let n = sorted.len().max(1);
+    println!(
+        "{}: mean {:.4}, median {:.4}, max {:.4} over {} vertices",
+        mesh.display(),
+        sorted.iter().sum::<f64>() / n as f64,
+        sorted.get(n / 2).copied().unwrap_or(f64::NAN),
+        sorted.last().copied().unwrap_or(f64::NAN),
+        sorted.len()
+    );
     Ok(())
 }

@@ -115,6 +115,7 @@ pub struct BuildArgs<'a> {
     pub method: &'a str,
     pub landmarks: Option<&'a Path>,
     pub memory_budget: usize,
+    pub align: &'a str,
     pub report: Option<&'a Path>,
     pub json: bool,
 }
@@ -145,6 +146,12 @@ pub fn build(a: BuildArgs) -> Result<()> {
         expression: truncation(a.expression_components),
         method,
         memory_budget: a.memory_budget,
+        alignment: match a.align {
+            "none" => morphface::model::Alignment::None,
+            "rigid" => morphface::model::Alignment::Rigid,
+            "similarity" => morphface::model::Alignment::Similarity,
+            m => return Err(format!("unknown --align '{m}' (none, rigid, similarity)")),
+        },
         ..BuildOptions::default()
     };
     let landmarks = landmarks_for(first.vertex_count(), a.landmarks)?;
@@ -495,5 +502,40 @@ pub fn synth_faces(
         dir.display(),
         manifest.display()
     );
+    Ok(())
+}
+
+pub fn caricature(model_path: &Path, mesh_path: &Path, factor: f64, out: &Path) -> Result<()> {
+    if !factor.is_finite() {
+        return Err(format!("--factor must be finite, got {factor}"));
+    }
+    let model = MorphableModel::load(model_path).map_err(|e| e.to_string())?;
+    let mesh = load(mesh_path)?;
+    let fit = fit_mesh(
+        &model,
+        &mesh.positions,
+        None,
+        &FitOptions {
+            rigid: true,
+            ..FitOptions::default()
+        },
+    )
+    .map_err(|e| format!("fit failed: {e}"))?;
+    let c = morphface::apps::model_caricature(&fit.coefficients, factor);
+    let face = model.instance(&c).map_err(|e| e.to_string())?;
+    // The person's detail outside the model's span is kept as it is.
+    let positions: Vec<Point3<f64>> = face
+        .iter()
+        .zip(&fit.positions)
+        .zip(&mesh.positions)
+        .map(|((p, f), m)| fit.pose.apply(p) + (m - f))
+        .collect();
+    io::write_mesh(
+        out,
+        &TriMesh::new(positions, model.triangles.clone()),
+        WriteOptions::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    eprintln!("caricature x{factor} of {} -> {}", mesh_path.display(), out.display());
     Ok(())
 }
