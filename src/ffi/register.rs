@@ -202,7 +202,7 @@ pub unsafe extern "C" fn mf_template_mesh(
 
 /// Fills `options` with the defaults (neck plane and back-of-head shell on, mouth curve
 /// off (it folds the ICT template's lips; see the Rust `RegistrationOptions`), prior on,
-/// stiffness 300 to 3 in 5 stages of 3 iterations, no callback).
+/// stiffness 300 to 3 in 5 stages of 2 iterations, no callback).
 ///
 /// # Safety
 /// `options` writable.
