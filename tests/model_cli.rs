@@ -163,6 +163,83 @@ fn build_fit_reconstruct_from_the_command_line() {
         }
     }
 
+    // Random faces, an animation, a caricature, and a distance map coloured for MeshLab.
+    let samples = dir.path().join("samples");
+    ok(&morphface(&[
+        "sample",
+        "--model",
+        s(&model_path),
+        "--count",
+        "3",
+        "--out",
+        s(&samples),
+    ]));
+    let a = morphface::io::read_mesh(samples.join("sample_0000.ply")).unwrap();
+    let b = morphface::io::read_mesh(samples.join("sample_0001.ply")).unwrap();
+    assert_eq!(a.vertex_count(), held.positions.len());
+    assert!((a.positions[0] - b.positions[0]).norm() > 1e-6, "samples differ");
+    let frames = dir.path().join("frames");
+    let neutral_face = dir.path().join("faces/p0_neutral.ply");
+    let smile = dir.path().join("faces/p1_happy.ply");
+    ok(&morphface(&[
+        "animate",
+        "--model",
+        s(&model_path),
+        "--face",
+        s(&neutral_face),
+        "--expression",
+        s(&smile),
+        "--frames",
+        "4",
+        "--out",
+        s(&frames),
+    ]));
+    let first = morphface::io::read_mesh(frames.join("frame_0000.ply")).unwrap();
+    let last = morphface::io::read_mesh(frames.join("frame_0003.ply")).unwrap();
+    let neutral_mesh = morphface::io::read_mesh(&neutral_face).unwrap();
+    let mouth_motion = (last.positions[mouth] - first.positions[mouth]).norm();
+    let fit_gap = (first.positions[mouth] - neutral_mesh.positions[mouth]).norm();
+    println!(
+        "animation: the mouth moves {mouth_motion:.2} mm; the first frame is {fit_gap:.2} mm from the neutral face there"
+    );
+    assert!(mouth_motion > 2.0 && fit_gap < mouth_motion);
+    let caricature = dir.path().join("caricature.ply");
+    ok(&morphface(&[
+        "caricature",
+        "--model",
+        s(&model_path),
+        "--mesh",
+        s(&neutral_face),
+        "--factor",
+        "2",
+        "--out",
+        s(&caricature),
+    ]));
+    let coloured = dir.path().join("coloured.ply");
+    let distances = dir.path().join("d.txt");
+    ok(&morphface(&[
+        "compare",
+        "--mesh",
+        s(&caricature),
+        "--reference",
+        s(&neutral_face),
+        "--out",
+        s(&distances),
+        "--coloured",
+        s(&coloured),
+    ]));
+    let c = morphface::io::read_mesh(&coloured).unwrap();
+    let colours = c.colors.expect("vertex colours");
+    assert!(colours.iter().any(|x| x != &colours[0]), "a colour map, not one colour");
+    let d: Vec<f64> = std::fs::read_to_string(&distances)
+        .unwrap()
+        .lines()
+        .map(|l| l.parse().unwrap())
+        .collect();
+    assert!(
+        d.iter().sum::<f64>() / d.len() as f64 > 0.5,
+        "the caricature moves the face"
+    );
     // Evaluation writes its curves.
     let eval = dir.path().join("eval");
     ok(&morphface(&[

@@ -228,6 +228,50 @@ enum Command {
         /// Multiply the distances (e.g. 1000 for metres to millimetres).
         #[arg(long, default_value_t = 1.0)]
         scale: f64,
+        /// Also write the mesh coloured by its distances (PLY vertex colours, for MeshLab).
+        #[arg(long)]
+        coloured: Option<PathBuf>,
+        /// Colour range `LOW,HIGH` of --coloured (default: 0 to the 95th percentile).
+        #[arg(long)]
+        range: Option<String>,
+    },
+    /// Random faces from a model (coefficients ~ N(0, 1)), or one expression
+    /// animated: frames from the neutral face of a random person to the
+    /// expression of a given face of the model's topology.
+    ///
+    /// Example: morphface sample --model model.npz --count 10 --out samples/
+    Sample {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 10)]
+        count: usize,
+        /// Scale of the coefficients (1: the model's distribution).
+        #[arg(long, default_value_t = 1.0)]
+        spread: f64,
+        /// Neutral faces only.
+        #[arg(long)]
+        neutral: bool,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Animates a face: fits the model to FACE and to EXPRESSION (meshes in
+    /// the model's topology), then writes frames from FACE's person in
+    /// neutral to FACE's person with EXPRESSION's expression (expression transfer).
+    ///
+    /// Example: morphface animate --model model.npz --face alice.ply --expression bob_smile.ply --frames 12 --out frames/
+    Animate {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        face: PathBuf,
+        #[arg(long)]
+        expression: PathBuf,
+        #[arg(long, default_value_t = 12)]
+        frames: usize,
+        #[arg(long)]
+        out: PathBuf,
     },
     /// A caricature of a face in the model's topology: the model is fitted
     /// (with a pose), its identity's distance from the mean face scaled by
@@ -540,7 +584,32 @@ fn main() -> ExitCode {
             out,
             surface,
             scale,
-        } => compare(&mesh, &reference, &out, surface, scale),
+            coloured,
+            range,
+        } => compare(
+            &mesh,
+            &reference,
+            &out,
+            surface,
+            scale,
+            coloured.as_deref(),
+            range.as_deref(),
+        ),
+        Command::Sample {
+            model: m,
+            out,
+            count,
+            spread,
+            neutral,
+            seed,
+        } => model::sample(&m, &out, count, spread, neutral, seed),
+        Command::Animate {
+            model: m,
+            face,
+            expression,
+            frames,
+            out,
+        } => model::animate(&m, &face, &expression, frames, &out),
         Command::Caricature {
             model: m,
             mesh,
@@ -1251,13 +1320,7 @@ fn render_command(
         panels[k - 1].values = Some(values);
     }
     let range = match range {
-        Some(r) => {
-            let v: Vec<f64> = r.split(',').filter_map(|x| x.trim().parse().ok()).collect();
-            match v[..] {
-                [lo, hi] if lo.is_finite() && hi.is_finite() && hi > lo => [lo, hi],
-                _ => return Err(format!("--range takes LOW,HIGH with LOW < HIGH, got '{r}'")),
-            }
-        }
+        Some(r) => parse_range(r)?,
         None => {
             all.sort_by(f64::total_cmp);
             let hi = all.get((all.len() as f64 * 0.95) as usize).copied().unwrap_or(1.0);
@@ -1269,7 +1332,23 @@ fn render_command(
     Ok(())
 }
 
-fn compare(mesh: &Path, reference: &Path, out: &Path, surface: bool, scale: f64) -> Result<()> {
+fn parse_range(r: &str) -> Result<[f64; 2]> {
+    let v: Vec<f64> = r.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+    match v[..] {
+        [lo, hi] if lo.is_finite() && hi.is_finite() && hi > lo => Ok([lo, hi]),
+        _ => Err(format!("--range takes LOW,HIGH with LOW < HIGH, got '{r}'")),
+    }
+}
+
+fn compare(
+    mesh: &Path,
+    reference: &Path,
+    out: &Path,
+    surface: bool,
+    scale: f64,
+    coloured: Option<&Path>,
+    range: Option<&str>,
+) -> Result<()> {
     if !(scale.is_finite() && scale > 0.0) {
         return Err(format!("--scale must be positive, got {scale}"));
     }
@@ -1295,6 +1374,30 @@ fn compare(mesh: &Path, reference: &Path, out: &Path, surface: bool, scale: f64)
     let mut sorted: Vec<f64> = distances.iter().copied().filter(|d| d.is_finite()).collect();
     sorted.sort_by(f64::total_cmp);
     let n = sorted.len().max(1);
+    if let Some(path) = coloured {
+        let [lo, hi] = match range {
+            Some(r) => parse_range(r)?,
+            None => [
+                0.0,
+                sorted.get(n * 95 / 100).copied().filter(|v| *v > 0.0).unwrap_or(1.0),
+            ],
+        };
+        let mut m = m.clone();
+        m.colors = Some(
+            distances
+                .iter()
+                .map(|&d| {
+                    let [r, g, b] = morphface::render::colour_map((d - lo) / (hi - lo));
+                    if d.is_finite() {
+                        [r, g, b, 255]
+                    } else {
+                        [128, 128, 128, 255]
+                    }
+                })
+                .collect(),
+        );
+        io::write_mesh(path, &m, WriteOptions::default()).map_err(|e| e.to_string())?;
+    }
     println!(
         "{}: mean {:.4}, median {:.4}, max {:.4} over {} vertices",
         mesh.display(),

@@ -539,3 +539,68 @@ pub fn caricature(model_path: &Path, mesh_path: &Path, factor: f64, out: &Path) 
     eprintln!("caricature x{factor} of {} -> {}", mesh_path.display(), out.display());
     Ok(())
 }
+
+pub fn sample(model_path: &Path, out: &Path, count: usize, spread: f64, neutral: bool, seed: u64) -> Result<()> {
+    if !(spread.is_finite() && spread >= 0.0) || count == 0 || count > 100_000 {
+        return Err("--count must be in 1..=100000 and --spread finite and non-negative".into());
+    }
+    let model = MorphableModel::load(model_path).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    for i in 0..count {
+        let mut c = model.random_coefficients(seed.wrapping_add(i as u64));
+        c.identity.iter_mut().for_each(|x| *x *= spread);
+        c.expression.iter_mut().for_each(|x| *x *= spread);
+        if neutral {
+            c.expression.clear();
+        }
+        let mesh = model.mesh(&c).map_err(|e| e.to_string())?;
+        io::write_mesh(out.join(format!("sample_{i:04}.ply")), &mesh, WriteOptions::default())
+            .map_err(|e| e.to_string())?;
+    }
+    eprintln!("wrote {count} random faces to {}", out.display());
+    Ok(())
+}
+
+pub fn animate(model_path: &Path, face: &Path, expression: &Path, frames: usize, out: &Path) -> Result<()> {
+    if !(2..=10_000).contains(&frames) {
+        return Err(format!("--frames must be in 2..=10000, got {frames}"));
+    }
+    let model = MorphableModel::load(model_path).map_err(|e| e.to_string())?;
+    let options = FitOptions {
+        rigid: true,
+        ..FitOptions::default()
+    };
+    let fit = |p: &Path| -> Result<ModelFit> {
+        let m = load(p)?;
+        fit_mesh(&model, &m.positions, None, &options).map_err(|e| format!("{}: fit failed: {e}", p.display()))
+    };
+    let (person, expr) = (fit(face)?, fit(expression)?);
+    let start = morphface::model::morphable::Coefficients {
+        identity: person.coefficients.identity.clone(),
+        expression: Vec::new(),
+    };
+    let end = expr.coefficients.with_identity_of(&person.coefficients);
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    for f in 0..frames {
+        let c = start.lerp(&end, f as f64 / (frames - 1) as f64);
+        let positions: Vec<Point3<f64>> = model
+            .instance(&c)
+            .map_err(|e| e.to_string())?
+            .iter()
+            .map(|p| person.pose.apply(p))
+            .collect();
+        io::write_mesh(
+            out.join(format!("frame_{f:04}.ply")),
+            &TriMesh::new(positions, model.triangles.clone()),
+            WriteOptions::default(),
+        )
+        .map_err(|e| e.to_string())?;
+    }
+    eprintln!(
+        "wrote {frames} frames to {}: {}'s person from neutral to {}'s expression",
+        out.display(),
+        face.display(),
+        expression.display()
+    );
+    Ok(())
+}
