@@ -144,3 +144,76 @@ fn convert_repairs_and_keeps_landmarks_on_their_vertices() {
     let shipped_lm = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/template/ict_neutral_landmarks.txt");
     assert_eq!(morphface::io::landmarks::read_vertex_indices(shipped_lm).unwrap(), l);
 }
+
+#[test]
+fn repair_align_and_denoise() {
+    let dir = tempfile::tempdir().unwrap();
+    let flame = common::data_dir().join("scans/flame-demo/scan.ply");
+    let repaired = dir.path().join("flame.ply");
+    let out = morphface(&["repair", flame.to_str().unwrap(), repaired.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["unreferenced_vertices_removed"], 62);
+    assert_eq!(
+        morphface::io::read_mesh(&repaired).unwrap().vertex_count(),
+        r["vertices_out"].as_u64().unwrap() as usize
+    );
+    // James (mm) into the template's frame (cm): scale about 0.1, the jaw landmarks agree.
+    let james = common::data_dir().join("scans/james");
+    let aligned = dir.path().join("james.ply");
+    let out = morphface(&[
+        "align",
+        "--scan",
+        james.join("james.obj").to_str().unwrap(),
+        "--scan-landmarks",
+        james.join("james_landmarks_ibug68.txt").to_str().unwrap(),
+        "--out",
+        aligned.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let scale = r["scale"].as_f64().unwrap();
+    assert!((0.08..0.12).contains(&scale), "mm to cm with a person's size: {scale}");
+    assert!(r["inlier_rms"].as_f64().unwrap() < 1.0);
+    assert!(dir.path().join("james.landmarks.txt").exists());
+    // Denoising: a noisy simulated scan comes back smooth and close to the truth.
+    let case = dir.path().join("noisy");
+    let out = morphface(&[
+        "synth",
+        "--model",
+        common::ict_npz().to_str().unwrap(),
+        "--out",
+        case.to_str().unwrap(),
+        "--noise-mm",
+        "0.6",
+        "--resolution-mm",
+        "1.2",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let smooth = dir.path().join("smooth.ply");
+    let out = morphface(&[
+        "denoise",
+        "--scan",
+        case.join("scan.ply").to_str().unwrap(),
+        "--scan-landmarks",
+        case.join("landmarks.txt").to_str().unwrap(),
+        "--out",
+        smooth.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let smooth = morphface::io::read_mesh(&smooth).unwrap();
+    let truth = morphface::io::read_mesh(case.join("truth.ply")).unwrap();
+    let visible: Vec<usize> = std::fs::read_to_string(case.join("visible.txt"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.trim().parse().ok())
+        .collect();
+    let err = visible
+        .iter()
+        .map(|&v| (smooth.positions[v] - truth.positions[v]).norm())
+        .sum::<f64>()
+        / visible.len() as f64;
+    println!("denoised: {err:.2} mm from the truth with 0.6 mm scanner noise");
+    assert!(err < 1.5, "{err}");
+}

@@ -288,6 +288,46 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Repairs a mesh (unreferenced, duplicate and degenerate elements,
+    /// non-manifold edges, bow-tie vertices) and writes it; prints what changed.
+    ///
+    /// Example: morphface repair scan.ply scan_repaired.ply --json
+    Repair {
+        input: PathBuf,
+        output: PathBuf,
+        /// Print the repair report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Moves a scan into the template's frame and units by the similarity
+    /// from its landmarks (robust to wrong ones), writing the moved scan and
+    /// its landmarks; prints the transform, the scale (units) and the flagged landmarks.
+    ///
+    /// Example: morphface align --scan S.ply --scan-landmarks S.txt --out S_aligned.ply --json
+    Align {
+        #[arg(long)]
+        scan: PathBuf,
+        #[arg(long)]
+        scan_landmarks: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Denoises a scan by registration (paper §5.1): the registered template
+    /// is the smooth version of the scan (template topology, the scan's frame).
+    ///
+    /// Example: morphface denoise --scan noisy.ply --scan-landmarks noisy.txt --out smooth.ply
+    Denoise {
+        #[arg(long)]
+        scan: PathBuf,
+        #[arg(long)]
+        scan_landmarks: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
     /// Draws meshes side by side into a PNG, shaded from a chosen view, each
     /// optionally coloured by per-vertex values (an error heatmap, posterior
     /// standard deviations, a 0/1 correspondence mask) with a colour bar.
@@ -616,6 +656,30 @@ fn main() -> ExitCode {
             factor,
             out,
         } => model::caricature(&m, &mesh, factor, &out),
+        Command::Repair { input, output, json } => repair_command(&input, &output, json),
+        Command::Align {
+            scan,
+            scan_landmarks,
+            out,
+            json,
+        } => align_command(&scan, &scan_landmarks, &out, json),
+        Command::Denoise {
+            scan,
+            scan_landmarks,
+            out,
+            report,
+        } => register(
+            &scan,
+            &scan_landmarks,
+            &out,
+            None,
+            None,
+            report.as_deref(),
+            None,
+            false,
+            "laplacian",
+            false,
+        ),
         Command::Render {
             meshes,
             titles,
@@ -1405,6 +1469,74 @@ fn compare(
         sorted.get(n / 2).copied().unwrap_or(f64::NAN),
         sorted.last().copied().unwrap_or(f64::NAN),
         sorted.len()
+    );
+    Ok(())
+}
+
+fn repair_command(input: &Path, output: &Path, json: bool) -> Result<()> {
+    let mut mesh = load(input)?;
+    let report = repair(&mut mesh, &RepairOptions::default()).map_err(|e| e.to_string())?;
+    io::write_mesh(output, &mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
+    let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    if json {
+        println!("{text}");
+    } else {
+        eprintln!("repaired {} -> {}: {text}", input.display(), output.display());
+    }
+    Ok(())
+}
+
+fn align_command(scan_path: &Path, landmarks_path: &Path, out: &Path, json: bool) -> Result<()> {
+    let template = morphface::register::Template::default_ict().map_err(|e| e.to_string())?;
+    let mut scan = load(scan_path)?;
+    let lm = io::landmarks::read_landmarks(landmarks_path).map_err(|e| e.to_string())?;
+    let mut points = lm.points.clone();
+    if points.len() == 51 {
+        let mut full = vec![nalgebra::Point3::new(f64::NAN, f64::NAN, f64::NAN); 17];
+        full.extend(points);
+        points = full;
+    }
+    if points.len() != template.landmarks.len() {
+        return Err(format!(
+            "{}: {} landmarks, the template has {} (iBUG 68 order, nan nan nan for missing ones)",
+            landmarks_path.display(),
+            points.len(),
+            template.landmarks.len()
+        ));
+    }
+    let template_points = template.landmark_points(&template.mesh.positions);
+    let a = morphface::rigid::align_landmarks_robust(&points, &template_points, true)
+        .map_err(|e| format!("alignment failed: {e}"))?;
+    scan.positions.iter_mut().for_each(|p| *p = a.transform.apply(p));
+    io::write_mesh(out, &scan, WriteOptions::default()).map_err(|e| e.to_string())?;
+    let moved: Vec<_> = points.iter().map(|p| a.transform.apply(p)).collect();
+    io::landmarks::write_landmarks_text(out.with_extension("landmarks.txt"), &moved).map_err(|e| e.to_string())?;
+    let m = a.transform.to_matrix();
+    #[derive(Serialize)]
+    struct AlignReport {
+        scale: f64,
+        matrix: [[f64; 4]; 4],
+        inlier_rms: f64,
+        flagged_landmarks: Vec<usize>,
+    }
+    let report = AlignReport {
+        scale: a.transform.scale,
+        matrix: [0, 1, 2, 3].map(|i| [0, 1, 2, 3].map(|j| m[(i, j)])),
+        inlier_rms: a.inlier_rms,
+        flagged_landmarks: (0..a.inliers.len())
+            .filter(|&i| !a.inliers[i] && points[i].iter().all(|x| x.is_finite()))
+            .collect(),
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
+    }
+    eprintln!(
+        "aligned {} into the template's frame (scale {:.5}: scan units to centimetres), landmark RMS {:.3} cm, {} flagged -> {}",
+        scan_path.display(),
+        report.scale,
+        report.inlier_rms,
+        report.flagged_landmarks.len(),
+        out.display()
     );
     Ok(())
 }
