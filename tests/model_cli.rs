@@ -70,7 +70,14 @@ fn build_fit_reconstruct_from_the_command_line() {
         "6",
         "--report",
         s(&report),
+        "--plot",
+        s(&dir.path().join("compactness.png")),
     ]));
+    assert!(
+        std::fs::read(dir.path().join("compactness.png"))
+            .unwrap()
+            .starts_with(b"\x89PNG")
+    );
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(r["identities"], 12);
     assert_eq!(r["expression_samples"], 24);
@@ -228,6 +235,18 @@ fn build_fit_reconstruct_from_the_command_line() {
         "--coloured",
         s(&coloured),
     ]));
+    let out = morphface(&[
+        "compare",
+        "--mesh",
+        s(&caricature),
+        "--reference",
+        s(&neutral_face),
+        "--out",
+        s(&distances),
+        "--json",
+    ]);
+    let stats: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(stats["mean"].as_f64().unwrap() > 0.5 && stats["vertices"] == 9409);
     let c = morphface::io::read_mesh(&coloured).unwrap();
     let colours = c.colors.expect("vertex colours");
     assert!(colours.iter().any(|x| x != &colours[0]), "a colour map, not one colour");

@@ -166,7 +166,7 @@ pub fn run(manifest: &Path, out: &Path, shard: Option<&str>, jobs: usize, method
                             Some(&corr),
                             false,
                             method,
-                            true,
+                            super::Output::Quiet,
                         )
                     }))
                     .unwrap_or_else(|_| Err("internal error (panic) while registering".into()));

@@ -154,6 +154,9 @@ enum Command {
         /// laplacian (the paper's, default) or nicp (Amberg's optimal-step NICP).
         #[arg(long, default_value = "laplacian")]
         method: String,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Writes a synthetic training set in the ICT topology (millimetres):
     /// people drawn from the ICT identity distribution with personal shape
@@ -234,6 +237,9 @@ enum Command {
         /// Colour range `LOW,HIGH` of --coloured (default: 0 to the 95th percentile).
         #[arg(long)]
         range: Option<String>,
+        /// Print the statistics as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Random faces from a model (coefficients ~ N(0, 1)), or one expression
     /// animated: frames from the neutral face of a random person to the
@@ -327,6 +333,9 @@ enum Command {
         out: PathBuf,
         #[arg(long)]
         report: Option<PathBuf>,
+        /// Print the registration report as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Draws meshes side by side into a PNG, shaded from a chosen view, each
     /// optionally coloured by per-vertex values (an error heatmap, posterior
@@ -400,6 +409,9 @@ enum Command {
         /// Write the build report as JSON.
         #[arg(long)]
         report: Option<PathBuf>,
+        /// Draw the compactness curves (variance retained against components) into this PNG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
         /// Print the build report as JSON.
         #[arg(long)]
         json: bool,
@@ -544,6 +556,17 @@ enum Kind {
 
 type Result<T> = std::result::Result<T, String>;
 
+/// What a command prints besides its files.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Output {
+    /// A one-line summary on stderr.
+    Normal,
+    /// Also the report as JSON on stdout.
+    Json,
+    /// Nothing (batch workers).
+    Quiet,
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -560,6 +583,7 @@ fn main() -> ExitCode {
             corresponded,
             no_prior,
             method,
+            json,
         } => register(
             &scan,
             &scan_landmarks,
@@ -570,7 +594,7 @@ fn main() -> ExitCode {
             corresponded.as_deref(),
             no_prior,
             &method,
-            false,
+            if json { Output::Json } else { Output::Normal },
         ),
         Command::MakePrior {
             model,
@@ -626,6 +650,7 @@ fn main() -> ExitCode {
             scale,
             coloured,
             range,
+            json,
         } => compare(
             &mesh,
             &reference,
@@ -634,6 +659,7 @@ fn main() -> ExitCode {
             scale,
             coloured.as_deref(),
             range.as_deref(),
+            json,
         ),
         Command::Sample {
             model: m,
@@ -668,6 +694,7 @@ fn main() -> ExitCode {
             scan_landmarks,
             out,
             report,
+            json,
         } => register(
             &scan,
             &scan_landmarks,
@@ -678,7 +705,7 @@ fn main() -> ExitCode {
             None,
             false,
             "laplacian",
-            false,
+            if json { Output::Json } else { Output::Normal },
         ),
         Command::Render {
             meshes,
@@ -728,6 +755,7 @@ fn main() -> ExitCode {
             align,
             memory_budget_mib,
             report,
+            plot,
             json,
         } => model::build(model::BuildArgs {
             manifest: &manifest,
@@ -740,6 +768,7 @@ fn main() -> ExitCode {
             memory_budget: memory_budget_mib << 20,
             align: &align,
             report: report.as_deref(),
+            plot: plot.as_deref(),
             json,
         }),
         Command::Fit {
@@ -1223,7 +1252,7 @@ fn register(
     corresponded: Option<&Path>,
     no_prior: bool,
     method: &str,
-    quiet: bool,
+    output: Output,
 ) -> Result<()> {
     use morphface::model::prior::ShapePrior;
     use morphface::register::{Method, RegistrationOptions, Template, register_with_prior};
@@ -1312,8 +1341,10 @@ fn register(
         io::write_atomically(path, |w| w.write_all(json.as_bytes()).map_err(io::IoError::stream))
             .map_err(|e| e.to_string())?;
     }
-    if quiet {
-        return Ok(());
+    match output {
+        Output::Quiet => return Ok(()),
+        Output::Json => println!("{json}"),
+        Output::Normal => {}
     }
     eprintln!(
         "registered {} -> {}: {} corresponded vertices, feature-point error {:.3} ({:.2} % IOD), point-to-surface mean {:.4} ({:.2} % IOD), {:.2} s",
@@ -1404,6 +1435,7 @@ fn parse_range(r: &str) -> Result<[f64; 2]> {
     }
 }
 
+#[allow(clippy::too_many_arguments)] // one argument per CLI flag
 fn compare(
     mesh: &Path,
     reference: &Path,
@@ -1412,6 +1444,7 @@ fn compare(
     scale: f64,
     coloured: Option<&Path>,
     range: Option<&str>,
+    json: bool,
 ) -> Result<()> {
     if !(scale.is_finite() && scale > 0.0) {
         return Err(format!("--scale must be positive, got {scale}"));
@@ -1462,14 +1495,28 @@ fn compare(
         );
         io::write_mesh(path, &m, WriteOptions::default()).map_err(|e| e.to_string())?;
     }
-    println!(
-        "{}: mean {:.4}, median {:.4}, max {:.4} over {} vertices",
-        mesh.display(),
+    let (mean, median, max) = (
         sorted.iter().sum::<f64>() / n as f64,
         sorted.get(n / 2).copied().unwrap_or(f64::NAN),
         sorted.last().copied().unwrap_or(f64::NAN),
-        sorted.len()
     );
+    if json {
+        let report = serde_json::json!({
+            "mesh": mesh.display().to_string(),
+            "reference": reference.display().to_string(),
+            "vertices": sorted.len(),
+            "mean": mean,
+            "median": median,
+            "max": max,
+        });
+        println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
+    } else {
+        println!(
+            "{}: mean {mean:.4}, median {median:.4}, max {max:.4} over {} vertices",
+            mesh.display(),
+            sorted.len()
+        );
+    }
     Ok(())
 }
 

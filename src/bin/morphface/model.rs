@@ -117,6 +117,7 @@ pub struct BuildArgs<'a> {
     pub memory_budget: usize,
     pub align: &'a str,
     pub report: Option<&'a Path>,
+    pub plot: Option<&'a Path>,
     pub json: bool,
 }
 
@@ -159,6 +160,26 @@ pub fn build(a: BuildArgs) -> Result<()> {
     let (model, report) = build_model(&manifest.faces, &loader, first.triangles.clone(), landmarks, &options)
         .map_err(|e| format!("building the model: {e}"))?;
     model.save(a.out).map_err(|e| e.to_string())?;
+    if let Some(p) = a.plot {
+        use morphface::model::evaluate::compactness;
+        let (ci, ce) = (compactness(&model.identity), compactness(&model.expression));
+        super::plot::curves(
+            p,
+            "Compactness",
+            "components",
+            "fraction of the variance retained",
+            &[
+                super::plot::Series {
+                    name: "identity",
+                    points: &ci,
+                },
+                super::plot::Series {
+                    name: "expression",
+                    points: &ce,
+                },
+            ],
+        )?;
+    }
     eprintln!(
         "built {}: {} identities, {} expressive faces -> {} identity ({:.1} % variance) and {} expression components ({:.1} %), PCA: {}, {:.2} s",
         a.out.display(),
