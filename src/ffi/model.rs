@@ -353,24 +353,47 @@ pub unsafe extern "C" fn mf_model_standard_deviations(
 ) -> mf_status {
     boundary(|| {
         let m = &unsafe { reference(model, "model") }?.model;
-        for (dst, count, sub, name) in [
-            (identity, identity_count, &m.identity, "identity"),
-            (expression, expression_count, &m.expression, "expression"),
-        ] {
-            if dst.is_null() {
-                continue;
-            }
-            let sd = sub.standard_deviations();
-            if count < sd.len() {
-                return Err(FfiError::new(
-                    MF_ERROR_BUFFER_TOO_SMALL,
-                    format!("{name}_count is {count}, the model has {} components", sd.len()),
-                ));
-            }
-            unsafe { std::ptr::copy_nonoverlapping(sd.as_ptr(), dst, sd.len()) };
+        let (i, e) = (m.identity.standard_deviations(), m.expression.standard_deviations());
+        unsafe {
+            write_pair(
+                identity,
+                identity_count,
+                expression,
+                expression_count,
+                [&i, &e],
+                "the model",
+            )
         }
-        Ok(())
     })
+}
+
+/// Copies identity and expression values into caller arrays (either may be
+/// NULL, to skip), each of at least its vector's length; `what` names the
+/// source in the error.
+unsafe fn write_pair(
+    identity: *mut f64,
+    identity_count: usize,
+    expression: *mut f64,
+    expression_count: usize,
+    values: [&[f64]; 2],
+    what: &str,
+) -> Result<(), FfiError> {
+    for (dst, count, src, name) in [
+        (identity, identity_count, values[0], "identity"),
+        (expression, expression_count, values[1], "expression"),
+    ] {
+        if dst.is_null() {
+            continue;
+        }
+        if count < src.len() {
+            return Err(FfiError::new(
+                MF_ERROR_BUFFER_TOO_SMALL,
+                format!("{name}_count is {count}, {what} has {}", src.len()),
+            ));
+        }
+        unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), dst, src.len()) };
+    }
+    Ok(())
 }
 
 unsafe fn coefficients(
@@ -436,22 +459,16 @@ pub unsafe extern "C" fn mf_model_random_coefficients(
     boundary(|| {
         let m = &unsafe { reference(model, "model") }?.model;
         let c = m.random_coefficients(seed);
-        for (dst, count, src, name) in [
-            (identity, identity_count, &c.identity, "identity"),
-            (expression, expression_count, &c.expression, "expression"),
-        ] {
-            if dst.is_null() {
-                continue;
-            }
-            if count < src.len() {
-                return Err(FfiError::new(
-                    MF_ERROR_BUFFER_TOO_SMALL,
-                    format!("{name}_count is {count}, the model has {} components", src.len()),
-                ));
-            }
-            unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), dst, src.len()) };
+        unsafe {
+            write_pair(
+                identity,
+                identity_count,
+                expression,
+                expression_count,
+                [&c.identity, &c.expression],
+                "the model",
+            )
         }
-        Ok(())
     })
 }
 
@@ -663,22 +680,16 @@ pub unsafe extern "C" fn mf_fit_coefficients(
                 *expression_needed = c.expression.len();
             }
         }
-        for (dst, count, src, name) in [
-            (identity, identity_count, &c.identity, "identity"),
-            (expression, expression_count, &c.expression, "expression"),
-        ] {
-            if dst.is_null() {
-                continue;
-            }
-            if count < src.len() {
-                return Err(FfiError::new(
-                    MF_ERROR_BUFFER_TOO_SMALL,
-                    format!("{name}_count is {count}, the fit has {}", src.len()),
-                ));
-            }
-            unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), dst, src.len()) };
+        unsafe {
+            write_pair(
+                identity,
+                identity_count,
+                expression,
+                expression_count,
+                [&c.identity, &c.expression],
+                "the fit",
+            )
         }
-        Ok(())
     })
 }
 

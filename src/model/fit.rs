@@ -271,6 +271,29 @@ fn update_pose(pose: &Similarity, src: &[Point3<f64>], dst: &[Point3<f64>], w: &
     }
 }
 
+/// The result of a fit from its posterior (per-vertex uncertainties computed here).
+fn model_fit(
+    design: &Design,
+    post: &Posterior,
+    pose: Similarity,
+    positions: Vec<Point3<f64>>,
+    noise_sd: f64,
+    weights: Vec<f64>,
+    rms_residual: f64,
+) -> Result<ModelFit, ModelError> {
+    let k = design.k();
+    Ok(ModelFit {
+        coefficients: design.coefficients(&post.alpha),
+        pose,
+        vertex_sd: vertex_sd(design, &post.covariance, pose.scale)?,
+        positions,
+        noise_sd,
+        weights,
+        rms_residual,
+        covariance: (0..k * k).map(|i| post.covariance[(i / k, i % k)]).collect(),
+    })
+}
+
 fn check_rows(model: &MorphableModel, observed: &[u32]) -> Result<Vec<usize>, ModelError> {
     let n = model.vertex_count();
     observed
@@ -398,17 +421,7 @@ pub fn fit_mesh(
         .sum::<f64>()
         / rows.len() as f64)
         .sqrt();
-    let k = design.k();
-    Ok(ModelFit {
-        coefficients: design.coefficients(&post.alpha),
-        pose,
-        vertex_sd: vertex_sd(&design, &post.covariance, pose.scale)?,
-        positions,
-        noise_sd: sigma,
-        weights: w,
-        rms_residual: rms,
-        covariance: (0..k * k).map(|i| post.covariance[(i / k, i % k)]).collect(),
-    })
+    model_fit(&design, &post, pose, positions, sigma, w, rms)
 }
 
 /// Settings of [`fit_scan`].
@@ -560,18 +573,8 @@ pub fn fit_scan(
         .sum::<f64>()
         / m)
         .sqrt();
-    let k = design.k();
     Ok(ScanFit {
-        fit: ModelFit {
-            coefficients: design.coefficients(&post.alpha),
-            pose,
-            vertex_sd: vertex_sd(&design, &post.covariance, pose.scale)?,
-            positions,
-            noise_sd: sigma,
-            weights: w,
-            rms_residual: rms,
-            covariance: (0..k * k).map(|i| post.covariance[(i / k, i % k)]).collect(),
-        },
+        fit: model_fit(&design, &post, pose, positions, sigma, w, rms)?,
         corresponded: corresponded.into_iter().map(|v| v as u32).collect(),
     })
 }

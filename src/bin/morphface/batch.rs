@@ -33,41 +33,18 @@ impl Row {
 
 fn read_rows(path: &Path) -> Result<Vec<Row>> {
     let base = path.parent().unwrap_or(Path::new("."));
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let headers = reader
-        .headers()
-        .map_err(|e| format!("{}: {e}", path.display()))?
-        .clone();
-    let column = |name: &str| -> Result<usize> {
-        headers.iter().position(|h| h == name).ok_or_else(|| {
-            format!(
-                "{}: no '{name}' column (the header must be scan,landmarks,identity,expression)",
-                path.display()
-            )
-        })
-    };
-    let (s, l, i, e) = (
-        column("scan")?,
-        column("landmarks")?,
-        column("identity")?,
-        column("expression")?,
-    );
-    let mut rows = Vec::new();
-    for (index, record) in reader.records().enumerate() {
-        let r = record.map_err(|e| format!("{}: {e}", path.display()))?;
-        let field = |k: usize| r.get(k).unwrap_or("").to_string();
-        rows.push(Row {
+    let table = super::table::read_columns(path, &["scan", "landmarks", "identity", "expression"])?;
+    Ok(table
+        .into_iter()
+        .enumerate()
+        .map(|(index, (_, f))| Row {
             index,
-            scan: base.join(field(s)),
-            landmarks: base.join(field(l)),
-            identity: field(i),
-            expression: field(e),
-        });
-    }
-    Ok(rows)
+            scan: base.join(&f[0]),
+            landmarks: base.join(&f[1]),
+            identity: f[2].clone(),
+            expression: f[3].clone(),
+        })
+        .collect())
 }
 
 /// `K/N` → (K − 1, N).

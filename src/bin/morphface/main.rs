@@ -14,6 +14,7 @@ use std::process::ExitCode;
 mod batch;
 mod model;
 mod plot;
+mod table;
 
 #[derive(Parser)]
 #[command(

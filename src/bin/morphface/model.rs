@@ -20,39 +20,18 @@ pub struct Manifest {
 
 pub fn read_manifest(path: &Path) -> Result<Manifest> {
     let base = path.parent().unwrap_or(Path::new("."));
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let headers = reader
-        .headers()
-        .map_err(|e| format!("{}: {e}", path.display()))?
-        .clone();
-    let column = |name: &str| -> Result<usize> {
-        headers.iter().position(|h| h == name).ok_or_else(|| {
-            format!(
-                "{}: no '{name}' column (the header must be mesh,identity,expression)",
-                path.display()
-            )
-        })
-    };
-    let (m, i, e) = (column("mesh")?, column("identity")?, column("expression")?);
     let mut manifest = Manifest {
         meshes: Vec::new(),
         faces: Vec::new(),
     };
-    for (line, record) in reader.records().enumerate() {
-        let r = record.map_err(|e| format!("{}: {e}", path.display()))?;
-        let field = |k: usize| r.get(k).unwrap_or("").to_string();
-        let mesh = field(m);
-        if mesh.is_empty() {
-            return Err(format!("{}: row {} has no mesh path", path.display(), line + 2));
+    for (line, mut fields) in super::table::read_columns(path, &["mesh", "identity", "expression"])? {
+        if fields[0].is_empty() {
+            return Err(format!("{}: row {line} has no mesh path", path.display()));
         }
-        manifest.meshes.push(base.join(mesh));
-        manifest.faces.push(TrainingFace {
-            identity: field(i),
-            expression: field(e),
-        });
+        let expression = fields.pop().unwrap_or_default();
+        let identity = fields.pop().unwrap_or_default();
+        manifest.meshes.push(base.join(&fields[0]));
+        manifest.faces.push(TrainingFace { identity, expression });
     }
     if manifest.faces.is_empty() {
         return Err(format!("{}: no faces listed", path.display()));
