@@ -19,6 +19,15 @@ find_package(OpenCV REQUIRED COMPONENTS core)
 # common kdtree search registration keep VTK off the link line.
 find_package(PCL 1.10 REQUIRED COMPONENTS common kdtree search registration)
 
+# AddressSanitizer + UndefinedBehaviorSanitizer for the tests (the Rust
+# library itself is not instrumented; its allocations go through malloc, so
+# ASan still sees every buffer the C API hands over).
+option(MORPHFACE_SANITIZE "Build the tests with ASan and UBSan" OFF)
+if(MORPHFACE_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 get_filename_component(MORPHFACE_SOURCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/.." ABSOLUTE)
 
 # One small library per reference implementation, so tests compile quickly.
