@@ -16,7 +16,11 @@ fn height_field(n: usize, heights: &[f64]) -> TriMesh {
     let mut positions = Vec::new();
     for j in 0..=n {
         for i in 0..=n {
-            positions.push(Point3::new(i as f64, j as f64, heights[(j * (n + 1) + i) % heights.len()]));
+            positions.push(Point3::new(
+                i as f64,
+                j as f64,
+                heights[(j * (n + 1) + i) % heights.len()],
+            ));
         }
     }
     let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
