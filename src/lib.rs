@@ -11,6 +11,13 @@
 //! - [`io`]: mesh and landmark file formats;
 //! - [`spatial`]: exact closest points, nearest neighbours, correspondence rules;
 //! - [`rigid`]: similarity alignment from landmarks (robust to wrong ones) and ICP;
+//! - [`register`]: the template and the non-rigid registration (the paper's
+//!   Laplacian method and Amberg's NICP);
+//! - [`model`]: the ICT model, the registration prior, and the two-PCA
+//!   morphable model (building, storage, fitting with its posterior, evaluation);
+//! - [`apps`]: occlusion reconstruction, compression, caricatures;
+//! - [`synth`]: the range-scanner simulator and synthetic training sets;
+//! - [`render`]: a small software renderer for looking at results;
 //! - [`ffi`]: the `extern "C"` interface (header `include/morphface.h`).
 //!
 //! Units are those of the input data throughout; nothing is rescaled
