@@ -862,6 +862,26 @@ fn main() -> ExitCode {
     }
 }
 
+/// A scan's landmark file, checked against the template's `count` landmarks.
+/// Fewer landmarks than the template's (e.g. 51 = iBUG 17-67 without the
+/// jaw): a file of 51 points for a 68-point template is taken as 17-67.
+fn read_scan_landmarks(path: &Path, count: usize) -> Result<Vec<nalgebra::Point3<f64>>> {
+    let mut points = io::landmarks::read_landmarks(path).map_err(|e| e.to_string())?.points;
+    if points.len() == 51 && count == 68 {
+        let mut full = vec![nalgebra::Point3::new(f64::NAN, f64::NAN, f64::NAN); 17];
+        full.extend(points);
+        points = full;
+    }
+    if points.len() != count {
+        return Err(format!(
+            "{}: {} landmarks, but the template has {count} (give all in iBUG-68 order, nan nan nan for missing ones)",
+            path.display(),
+            points.len()
+        ));
+    }
+    Ok(points)
+}
+
 fn load(path: &Path) -> Result<TriMesh> {
     io::read_mesh(path).map_err(|e| e.to_string())
 }
@@ -1275,23 +1295,7 @@ fn register(
     };
     let mut scan = load(scan_path)?;
     let repair = morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
-    let lm = io::landmarks::read_landmarks(scan_landmarks).map_err(|e| e.to_string())?;
-    // Fewer landmarks than the template's (e.g. 51 = iBUG 17-67 without the jaw):
-    // a file of 51 points is taken as landmarks 17-67.
-    let mut points = lm.points.clone();
-    if points.len() == 51 && template.landmarks.len() == 68 {
-        let mut full = vec![nalgebra::Point3::new(f64::NAN, f64::NAN, f64::NAN); 17];
-        full.extend(points);
-        points = full;
-    }
-    if points.len() != template.landmarks.len() {
-        return Err(format!(
-            "{}: {} landmarks, but the template has {} (give all in iBUG-68 order, nan nan nan for missing ones)",
-            scan_landmarks.display(),
-            points.len(),
-            template.landmarks.len()
-        ));
-    }
+    let points = read_scan_landmarks(scan_landmarks, template.landmarks.len())?;
     let options = RegistrationOptions {
         method,
         ..Default::default()
@@ -1537,21 +1541,7 @@ fn repair_command(input: &Path, output: &Path, json: bool) -> Result<()> {
 fn align_command(scan_path: &Path, landmarks_path: &Path, out: &Path, json: bool) -> Result<()> {
     let template = morphface::register::Template::default_ict().map_err(|e| e.to_string())?;
     let mut scan = load(scan_path)?;
-    let lm = io::landmarks::read_landmarks(landmarks_path).map_err(|e| e.to_string())?;
-    let mut points = lm.points.clone();
-    if points.len() == 51 {
-        let mut full = vec![nalgebra::Point3::new(f64::NAN, f64::NAN, f64::NAN); 17];
-        full.extend(points);
-        points = full;
-    }
-    if points.len() != template.landmarks.len() {
-        return Err(format!(
-            "{}: {} landmarks, the template has {} (iBUG 68 order, nan nan nan for missing ones)",
-            landmarks_path.display(),
-            points.len(),
-            template.landmarks.len()
-        ));
-    }
+    let points = read_scan_landmarks(landmarks_path, template.landmarks.len())?;
     let template_points = template.landmark_points(&template.mesh.positions);
     let a = morphface::rigid::align_landmarks_robust(&points, &template_points, true)
         .map_err(|e| format!("alignment failed: {e}"))?;
