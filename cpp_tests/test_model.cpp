@@ -204,6 +204,35 @@ TEST(Model, BadInputGetsStatusAndMessage) {
     mf_model* built = nullptr;
     EXPECT_EQ(mf_model_build(ms, id, ex, 1, nullptr, &built), MF_ERROR_INVALID_ARGUMENT);
     EXPECT_NE(std::string(mf_last_error_message()).find("neutral"), std::string::npos);
+    // The remaining entry points: NULLs, unset struct sizes, short buffers, bad indices.
+    EXPECT_EQ(mf_model_build_options_default(nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_fit_options_default(nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_model_import_ict(nullptr, 0.5, &m), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_model_import_ict("/nonexistent/ict.npz", 0.5, &m), MF_ERROR_IO);
+    EXPECT_EQ(mf_model_import_ict(kIct.c_str(), -1.0, &m), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_EQ(mf_model_save(model.get(), nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_model_save(nullptr, "/tmp/x.npz"), MF_ERROR_NULL_ARGUMENT);
+    mf_model_info info{};
+    EXPECT_EQ(mf_model_get_info(model.get(), &info), MF_ERROR_INVALID_ARGUMENT) << "struct_size unset";
+    double few[2];
+    EXPECT_EQ(mf_model_random_coefficients(model.get(), 1, few, 2, nullptr, 0), MF_ERROR_BUFFER_TOO_SMALL);
+    auto copy = morphface::Model::import_ict(kIct);
+    const std::uint32_t far_away[] = {5, 10000000};
+    EXPECT_EQ(mf_model_set_landmarks(copy.get(), far_away, 2), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_EQ(mf_model_set_landmarks(copy.get(), nullptr, 2), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(copy.info().landmarks, 68u) << "a refused call leaves the model as it was";
+    EXPECT_EQ(mf_model_reconstruct(model.get(), mesh.get(), nullptr, 0, 3, nullptr, &fit), MF_ERROR_NULL_ARGUMENT);
+    const std::uint32_t some[] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
+    ASSERT_EQ(mf_model_fit(model.get(), mesh.get(), some, 10, nullptr, &fit), MF_OK);
+    double one[1];
+    EXPECT_EQ(mf_fit_coefficients(fit, one, 1, nullptr, 0, nullptr, nullptr), MF_ERROR_BUFFER_TOO_SMALL);
+    EXPECT_EQ(mf_fit_vertex_sd(fit, one, 1), MF_ERROR_BUFFER_TOO_SMALL);
+    EXPECT_EQ(mf_fit_vertex_sd(fit, nullptr, 9409), MF_ERROR_NULL_ARGUMENT);
+    mf_fit_summary summary{};
+    EXPECT_EQ(mf_fit_get_summary(fit, &summary), MF_ERROR_INVALID_ARGUMENT) << "struct_size unset";
+    EXPECT_EQ(mf_fit_mesh(fit, nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_fit_mesh(nullptr, &out), MF_ERROR_NULL_ARGUMENT);
+    mf_fit_destroy(fit);
     mf_model_destroy(nullptr);
     mf_fit_destroy(nullptr);
 }
