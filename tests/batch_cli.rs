@@ -111,9 +111,21 @@ fn batch_skips_failures_resumes_and_shards() {
         .map(|p| std::fs::metadata(p).unwrap().modified().unwrap())
         .collect();
     // The resumed run redoes only the unfinished scans and reports the broken one.
-    let out = morphface(&["batch", "--manifest", s(&manifest), "--out", s(&full), "--no-progress"]);
+    let out = morphface(&[
+        "batch",
+        "--manifest",
+        s(&manifest),
+        "--out",
+        s(&full),
+        "--no-progress",
+        "--json",
+    ]);
     let log = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{log}");
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("batch --json prints JSON");
+    assert_eq!(report["already_done"].as_u64(), Some(first.len() as u64));
+    assert_eq!(report["registered_total"].as_u64(), Some(5));
+    assert_eq!(report["failed_this_run"].as_array().map(Vec::len), Some(1));
     assert!(log.contains(&format!("{} already done", first.len())), "{log}");
     assert!(log.contains("5 of 6 scans registered, 1 failed"), "{log}");
     assert!(log.contains("broken.ply"), "the failure names the scan: {log}");

@@ -17,6 +17,27 @@ fn template() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/template/ict_neutral.ply")
 }
 
+/// Every subcommand documents itself with an example and can print its report as JSON.
+#[test]
+fn every_subcommand_has_an_example_and_json() {
+    let out = morphface(&["--help"]);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let commands: Vec<&str> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .collect();
+    assert!(commands.len() >= 20, "{commands:?}");
+    for c in commands {
+        let help = String::from_utf8_lossy(&morphface(&[c, "--help"]).stdout).into_owned();
+        assert!(help.contains("Example: morphface"), "{c} --help has no example");
+        assert!(help.contains("--json"), "{c} --help has no --json");
+    }
+}
+
 #[test]
 fn inspect_reports_structure_and_problems() {
     let out = morphface(&["inspect", template().to_str().unwrap(), "--json"]);

@@ -25,6 +25,12 @@ fn ok(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
+/// The JSON report a successful `--json` run printed on standard output.
+fn json_report(out: &Output) -> serde_json::Value {
+    ok(out);
+    serde_json::from_slice(&out.stdout).expect("--json prints one JSON document on stdout")
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -172,7 +178,7 @@ fn build_fit_reconstruct_from_the_command_line() {
 
     // Random faces, an animation, a caricature, and a distance map coloured for MeshLab.
     let samples = dir.path().join("samples");
-    ok(&morphface(&[
+    let report = json_report(&morphface(&[
         "sample",
         "--model",
         s(&model_path),
@@ -180,7 +186,9 @@ fn build_fit_reconstruct_from_the_command_line() {
         "3",
         "--out",
         s(&samples),
+        "--json",
     ]));
+    assert_eq!(report["samples"].as_array().map(Vec::len), Some(3));
     let a = morphface::io::read_mesh(samples.join("sample_0000.ply")).unwrap();
     let b = morphface::io::read_mesh(samples.join("sample_0001.ply")).unwrap();
     assert_eq!(a.vertex_count(), held.positions.len());
@@ -211,7 +219,7 @@ fn build_fit_reconstruct_from_the_command_line() {
     );
     assert!(mouth_motion > 2.0 && fit_gap < mouth_motion);
     let caricature = dir.path().join("caricature.ply");
-    ok(&morphface(&[
+    let report = json_report(&morphface(&[
         "caricature",
         "--model",
         s(&model_path),
@@ -221,7 +229,13 @@ fn build_fit_reconstruct_from_the_command_line() {
         "2",
         "--out",
         s(&caricature),
+        "--json",
     ]));
+    let (before, after) = (
+        report["identity_norm_sd"].as_f64().unwrap(),
+        report["caricature_identity_norm_sd"].as_f64().unwrap(),
+    );
+    assert!((after - 2.0 * before).abs() < 1e-9 * before.max(1.0), "{before} -> {after}");
     let coloured = dir.path().join("coloured.ply");
     let distances = dir.path().join("d.txt");
     ok(&morphface(&[

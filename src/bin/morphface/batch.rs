@@ -74,7 +74,14 @@ struct MetricsRow {
     seconds: f64,
 }
 
-pub fn run(manifest: &Path, out: &Path, shard: Option<&str>, jobs: usize, method: &str, progress: bool) -> Result<()> {
+pub fn run(
+    manifest: &Path,
+    out: &Path,
+    shard: Option<&str>,
+    jobs: usize,
+    method: &str,
+    progress: bool,
+) -> Result<serde_json::Value> {
     if !matches!(method, "laplacian" | "nicp") {
         return Err(format!("unknown method '{method}' (laplacian, nicp)"));
     }
@@ -234,5 +241,14 @@ pub fn run(manifest: &Path, out: &Path, shard: Option<&str>, jobs: usize, method
         },
         out.display()
     );
-    Ok(())
+    Ok(serde_json::json!({
+        "manifest_scans": rows.len(),
+        "shard_scans": mine.len(),
+        "already_done": mine.len() - todo.len(),
+        "registered_this_run": todo.len() - failed.len(),
+        "registered_total": ok,
+        "failed_this_run": failed,
+        "metrics": out.join(format!("metrics{suffix}.csv")),
+        "manifest_out": out.join(format!("registered{suffix}.csv")),
+    }))
 }

@@ -25,6 +25,10 @@ mod table;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Print the command's report as JSON on standard output (the one-line
+    /// summary still goes to standard error).
+    #[arg(long, global = true)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -37,9 +41,6 @@ enum Command {
     Inspect {
         /// Mesh file (.ply, .obj, .off, .stl, .wrl).
         mesh: PathBuf,
-        /// Print the report as JSON.
-        #[arg(long)]
-        json: bool,
     },
     /// Writes the Laplacian of a mesh as read (no repair, vertex order kept)
     /// in Matrix Market coordinate format (1-based, all entries listed).
@@ -155,9 +156,6 @@ enum Command {
         /// laplacian (the paper's, default) or nicp (Amberg's optimal-step NICP).
         #[arg(long, default_value = "laplacian")]
         method: String,
-        /// Print the report as JSON.
-        #[arg(long)]
-        json: bool,
     },
     /// Writes a synthetic training set in the ICT topology (millimetres):
     /// people drawn from the ICT identity distribution with personal shape
@@ -238,9 +236,6 @@ enum Command {
         /// Colour range `LOW,HIGH` of --coloured (default: 0 to the 95th percentile).
         #[arg(long)]
         range: Option<String>,
-        /// Print the statistics as JSON.
-        #[arg(long)]
-        json: bool,
     },
     /// Random faces from a model (coefficients ~ N(0, 1)), or one expression
     /// animated: frames from the neutral face of a random person to the
@@ -299,13 +294,7 @@ enum Command {
     /// non-manifold edges, bow-tie vertices) and writes it; prints what changed.
     ///
     /// Example: morphface repair scan.ply scan_repaired.ply --json
-    Repair {
-        input: PathBuf,
-        output: PathBuf,
-        /// Print the repair report as JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Repair { input: PathBuf, output: PathBuf },
     /// Moves a scan into the template's frame and units by the similarity
     /// from its landmarks (robust to wrong ones), writing the moved scan and
     /// its landmarks; prints the transform, the scale (units) and the flagged landmarks.
@@ -318,8 +307,6 @@ enum Command {
         scan_landmarks: PathBuf,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long)]
-        json: bool,
     },
     /// Denoises a scan by registration (paper §5.1): the registered template
     /// is the smooth version of the scan (template topology, the scan's frame).
@@ -334,9 +321,6 @@ enum Command {
         out: PathBuf,
         #[arg(long)]
         report: Option<PathBuf>,
-        /// Print the registration report as JSON.
-        #[arg(long)]
-        json: bool,
     },
     /// Draws meshes side by side into a PNG, shaded from a chosen view, each
     /// optionally coloured by per-vertex values (an error heatmap, posterior
@@ -413,9 +397,6 @@ enum Command {
         /// Draw the compactness curves (variance retained against components) into this PNG.
         #[arg(long)]
         plot: Option<PathBuf>,
-        /// Print the build report as JSON.
-        #[arg(long)]
-        json: bool,
     },
     /// Fits the model to a mesh in the model's topology (e.g. a registered
     /// scan) from the observed vertices only, identity and expression
@@ -452,8 +433,6 @@ enum Command {
         /// Expression components used (default: all).
         #[arg(long)]
         expression_components: Option<usize>,
-        #[arg(long)]
-        json: bool,
     },
     /// Reconstructs the occluded parts of a registered face: fits the model
     /// to the observed vertices and replaces the others with the model,
@@ -480,8 +459,6 @@ enum Command {
         report: Option<PathBuf>,
         #[arg(long)]
         uncertainty: Option<PathBuf>,
-        #[arg(long)]
-        json: bool,
     },
     /// Writes a model in another format: bfm2017-h5 (the Basel Face Model
     /// 2017 / statismo HDF5 layout, for Scalismo and statismo) or npz.
@@ -570,10 +547,11 @@ enum Output {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let json = cli.json;
     let result = match cli.command {
-        Command::Inspect { mesh, json } => inspect(&mesh, json),
-        Command::Laplacian { mesh, kind, out } => write_laplacian(&mesh, kind, &out),
-        Command::Closest { mesh, points, out } => closest(&mesh, &points, &out),
+        Command::Inspect { mesh } => inspect(&mesh, json),
+        Command::Laplacian { mesh, kind, out } => emit(json, write_laplacian(&mesh, kind, &out)),
+        Command::Closest { mesh, points, out } => emit(json, closest(&mesh, &points, &out)),
         Command::Register {
             scan,
             scan_landmarks,
@@ -584,7 +562,6 @@ fn main() -> ExitCode {
             corresponded,
             no_prior,
             method,
-            json,
         } => register(
             &scan,
             &scan_landmarks,
@@ -601,9 +578,13 @@ fn main() -> ExitCode {
             model,
             identity_modes,
             out,
-        } => morphface::model::ict::IctModel::load(&model)
-            .and_then(|m| morphface::model::prior::ShapePrior::from_ict(&m, identity_modes).save(&out))
-            .map_err(|e| e.to_string()),
+        } => emit(
+            json,
+            morphface::model::ict::IctModel::load(&model)
+                .and_then(|m| morphface::model::prior::ShapePrior::from_ict(&m, identity_modes).save(&out))
+                .map(|()| serde_json::json!({"out": out, "identity_modes": identity_modes}))
+                .map_err(|e| e.to_string()),
+        ),
         Command::Synth {
             model,
             out,
@@ -618,22 +599,25 @@ fn main() -> ExitCode {
             resolution_mm,
             noise_mm,
             seed,
-        } => synth(
-            &model,
-            &out,
-            &expression,
-            views,
-            &unit,
-            &occluder,
-            SynthDefects {
-                outliers,
-                landmark_noise_mm,
-                crop_mm,
-                detail_mm,
-                resolution_mm,
-                noise_mm,
-            },
-            seed,
+        } => emit(
+            json,
+            synth(
+                &model,
+                &out,
+                &expression,
+                views,
+                &unit,
+                &occluder,
+                SynthDefects {
+                    outliers,
+                    landmark_noise_mm,
+                    crop_mm,
+                    detail_mm,
+                    resolution_mm,
+                    noise_mm,
+                },
+                seed,
+            ),
         ),
         Command::Batch {
             manifest,
@@ -642,7 +626,10 @@ fn main() -> ExitCode {
             jobs,
             method,
             no_progress,
-        } => batch::run(&manifest, &out, shard.as_deref(), jobs, &method, !no_progress),
+        } => emit(
+            json,
+            batch::run(&manifest, &out, shard.as_deref(), jobs, &method, !no_progress),
+        ),
         Command::Compare {
             mesh,
             reference,
@@ -651,7 +638,6 @@ fn main() -> ExitCode {
             scale,
             coloured,
             range,
-            json,
         } => compare(
             &mesh,
             &reference,
@@ -669,33 +655,31 @@ fn main() -> ExitCode {
             spread,
             neutral,
             seed,
-        } => model::sample(&m, &out, count, spread, neutral, seed),
+        } => emit(json, model::sample(&m, &out, count, spread, neutral, seed)),
         Command::Animate {
             model: m,
             face,
             expression,
             frames,
             out,
-        } => model::animate(&m, &face, &expression, frames, &out),
+        } => emit(json, model::animate(&m, &face, &expression, frames, &out)),
         Command::Caricature {
             model: m,
             mesh,
             factor,
             out,
-        } => model::caricature(&m, &mesh, factor, &out),
-        Command::Repair { input, output, json } => repair_command(&input, &output, json),
+        } => emit(json, model::caricature(&m, &mesh, factor, &out)),
+        Command::Repair { input, output } => repair_command(&input, &output, json),
         Command::Align {
             scan,
             scan_landmarks,
             out,
-            json,
         } => align_command(&scan, &scan_landmarks, &out, json),
         Command::Denoise {
             scan,
             scan_landmarks,
             out,
             report,
-            json,
         } => register(
             &scan,
             &scan_landmarks,
@@ -718,16 +702,19 @@ fn main() -> ExitCode {
             pitch,
             size,
             out,
-        } => render_command(
-            &meshes,
-            &titles,
-            &scalars,
-            range.as_deref(),
-            &scalar_label,
-            yaw,
-            pitch,
-            size,
-            &out,
+        } => emit(
+            json,
+            render_command(
+                &meshes,
+                &titles,
+                &scalars,
+                range.as_deref(),
+                &scalar_label,
+                yaw,
+                pitch,
+                size,
+                &out,
+            ),
         ),
         Command::SynthFaces {
             model: m,
@@ -737,13 +724,16 @@ fn main() -> ExitCode {
             expressions,
             detail_mm,
             seed,
-        } => model::synth_faces(
-            &m,
-            &out,
-            first_identity..first_identity + identities,
-            &expressions,
-            detail_mm,
-            seed,
+        } => emit(
+            json,
+            model::synth_faces(
+                &m,
+                &out,
+                first_identity..first_identity + identities,
+                &expressions,
+                detail_mm,
+                seed,
+            ),
         ),
         Command::BuildModel {
             manifest,
@@ -757,7 +747,6 @@ fn main() -> ExitCode {
             memory_budget_mib,
             report,
             plot,
-            json,
         } => model::build(model::BuildArgs {
             manifest: &manifest,
             out: &out,
@@ -783,7 +772,6 @@ fn main() -> ExitCode {
             robust,
             identity_components,
             expression_components,
-            json,
         } => model::fit(model::FitArgs {
             model: &m,
             mesh: &mesh,
@@ -807,7 +795,6 @@ fn main() -> ExitCode {
             no_pose,
             report,
             uncertainty,
-            json,
         } => model::fit(model::FitArgs {
             model: &m,
             mesh: &mesh,
@@ -822,19 +809,19 @@ fn main() -> ExitCode {
             reconstruct_blend_rings: Some(blend_rings),
             json,
         }),
-        Command::ExportModel { model: m, format, out } => model::export(&m, &format, &out),
+        Command::ExportModel { model: m, format, out } => emit(json, model::export(&m, &format, &out)),
         Command::ImportModel {
             format,
             input,
             out,
             expression_sd,
-        } => model::import(&format, &input, &out, expression_sd),
+        } => emit(json, model::import(&format, &input, &out, expression_sd)),
         Command::Evaluate {
             manifest,
             out,
             folds,
             samples,
-        } => model::evaluate(&manifest, &out, folds, samples),
+        } => emit(json, model::evaluate(&manifest, &out, folds, samples)),
         Command::Convert {
             input,
             output,
@@ -842,15 +829,18 @@ fn main() -> ExitCode {
             float32,
             repair,
             landmark_indices,
-        } => convert(
-            &input,
-            &output,
-            WriteOptions {
-                binary: !ascii,
-                single_precision: float32,
-            },
-            repair,
-            landmark_indices.as_deref(),
+        } => emit(
+            json,
+            convert(
+                &input,
+                &output,
+                WriteOptions {
+                    binary: !ascii,
+                    single_precision: float32,
+                },
+                repair,
+                landmark_indices.as_deref(),
+            ),
         ),
     };
     match result {
@@ -860,6 +850,15 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Prints a command's report on standard output when `--json` was given.
+fn emit(json: bool, report: Result<serde_json::Value>) -> Result<()> {
+    let report = report?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
+    }
+    Ok(())
 }
 
 /// A scan's landmark file, checked against the template's `count` landmarks.
@@ -1030,7 +1029,7 @@ fn inspect(path: &Path, json: bool) -> Result<()> {
     Ok(())
 }
 
-fn write_laplacian(mesh_path: &Path, kind: Kind, out: &Path) -> Result<()> {
+fn write_laplacian(mesh_path: &Path, kind: Kind, out: &Path) -> Result<serde_json::Value> {
     let mesh = load(mesh_path)?;
     let kind = match kind {
         Kind::Uniform => LaplacianKind::Uniform,
@@ -1066,7 +1065,7 @@ fn write_laplacian(mesh_path: &Path, kind: Kind, out: &Path) -> Result<()> {
         l.cols(),
         l.nnz()
     );
-    Ok(())
+    Ok(serde_json::json!({"out": out, "kind": format!("{kind:?}"), "rows": l.rows(), "entries": l.nnz()}))
 }
 
 fn convert(
@@ -1075,7 +1074,7 @@ fn convert(
     options: WriteOptions,
     do_repair: bool,
     landmark_indices: Option<&Path>,
-) -> Result<()> {
+) -> Result<serde_json::Value> {
     let is_npz = input.extension().is_some_and(|e| e.eq_ignore_ascii_case("npz"));
     let (mut mesh, landmarks) = if is_npz {
         let (m, l) = io::npz::read_ict_template(input).map_err(|e| e.to_string())?;
@@ -1084,10 +1083,12 @@ fn convert(
         (load(input)?, None)
     };
     let mut map: Option<Vec<u32>> = None;
+    let mut repair_report = None;
     if do_repair {
         let report = repair(&mut mesh, &RepairOptions::default()).map_err(|e| e.to_string())?;
         eprintln!("repair: {}", serde_json::to_string(&report).map_err(|e| e.to_string())?);
-        map = Some(report.vertex_map);
+        map = Some(report.vertex_map.clone());
+        repair_report = Some(report);
     }
     io::write_mesh(output, &mesh, options).map_err(|e| e.to_string())?;
     match (landmark_indices, landmarks) {
@@ -1113,10 +1114,23 @@ fn convert(
         (Some(_), None) => return Err("--landmark-indices needs an .npz input".into()),
         _ => {}
     }
-    Ok(())
+    eprintln!(
+        "converted {} -> {} ({} vertices, {} triangles)",
+        input.display(),
+        output.display(),
+        mesh.vertex_count(),
+        mesh.triangle_count()
+    );
+    Ok(serde_json::json!({
+        "input": input,
+        "output": output,
+        "vertices": mesh.vertex_count(),
+        "triangles": mesh.triangle_count(),
+        "repair": repair_report,
+    }))
 }
 
-fn closest(mesh_path: &Path, points: &Path, out: &Path) -> Result<()> {
+fn closest(mesh_path: &Path, points: &Path, out: &Path) -> Result<serde_json::Value> {
     let mesh = load(mesh_path)?;
     let index = morphface::spatial::SurfaceIndex::new(&mesh).map_err(|e| format!("{}: {e}", mesh_path.display()))?;
     let queries = io::landmarks::read_landmarks_from(
@@ -1146,7 +1160,14 @@ fn closest(mesh_path: &Path, points: &Path, out: &Path) -> Result<()> {
     })
     .map_err(|e| e.to_string())?;
     eprintln!("wrote {} closest points to {}", hits.len(), out.display());
-    Ok(())
+    let distances: Vec<f64> = hits.iter().flatten().map(|h| h.distance).collect();
+    Ok(serde_json::json!({
+        "out": out,
+        "queries": hits.len(),
+        "non_finite_queries": hits.len() - distances.len(),
+        "mean_distance": distances.iter().sum::<f64>() / distances.len().max(1) as f64,
+        "max_distance": distances.iter().copied().fold(0.0, f64::max),
+    }))
 }
 
 /// The simulated scan's defects (see `morphface synth --help`).
@@ -1169,7 +1190,7 @@ fn synth(
     occluders: &[String],
     defects: SynthDefects,
     seed: u64,
-) -> Result<()> {
+) -> Result<serde_json::Value> {
     for (name, v) in [
         ("--detail-mm", defects.detail_mm),
         ("--noise-mm", defects.noise_mm),
@@ -1259,7 +1280,14 @@ fn synth(
         s.visible.len(),
         s.iod
     );
-    Ok(())
+    Ok(serde_json::json!({
+        "out": out,
+        "scan_vertices": s.scan.vertex_count(),
+        "scan_triangles": s.scan.triangle_count(),
+        "visible_template_vertices": s.visible.iter().filter(|v| **v).count(),
+        "template_vertices": s.visible.len(),
+        "inter_ocular_distance": s.iod,
+    }))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -1376,7 +1404,7 @@ fn render_command(
     pitch: f64,
     size: usize,
     out: &Path,
-) -> Result<()> {
+) -> Result<serde_json::Value> {
     if !(64..=4096).contains(&size) {
         return Err(format!("--size must be in 64..=4096 pixels, got {size}"));
     }
@@ -1429,7 +1457,16 @@ fn render_command(
     };
     plot::render_panels(out, &panels, range, label, yaw, pitch, size)?;
     eprintln!("rendered {} panel(s) to {}", panels.len(), out.display());
-    Ok(())
+    Ok(serde_json::json!({
+        "out": out,
+        "panels": panels.iter().map(|p| serde_json::json!({
+            "title": p.title,
+            "vertices": p.mesh.vertex_count(),
+            "coloured": p.values.is_some(),
+        })).collect::<Vec<_>>(),
+        "range": range,
+        "width_px": size * panels.len(),
+    }))
 }
 
 fn parse_range(r: &str) -> Result<[f64; 2]> {

@@ -1,5 +1,5 @@
 //! The model commands: build-model, fit, reconstruct, export-model,
-//! import-model, evaluate.
+//! import-model, evaluate, synth-faces, sample, animate, caricature.
 
 use super::{Result, load};
 use morphface::io::{self, WriteOptions};
@@ -9,7 +9,13 @@ use morphface::model::fit::{FitOptions, ModelFit, fit_mesh};
 use morphface::model::morphable::{ModelError, MorphableModel};
 use nalgebra::Point3;
 use serde::Serialize;
+use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
+
+/// Euclidean norm of coefficients in standard-deviation units.
+fn norm(c: &[f64]) -> f64 {
+    c.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
 
 /// A training manifest: CSV with the header `mesh,identity,expression`
 /// (paths relative to the manifest; `neutral` marks each identity's neutral face).
@@ -302,7 +308,7 @@ pub fn fit(a: FitArgs) -> Result<()> {
     write_json(a.report, &report, a.json)
 }
 
-pub fn export(model: &Path, format: &str, out: &Path) -> Result<()> {
+pub fn export(model: &Path, format: &str, out: &Path) -> Result<Value> {
     let m = MorphableModel::load(model).map_err(|e| e.to_string())?;
     match format {
         "bfm2017-h5" => export_h5(&m, out),
@@ -310,7 +316,7 @@ pub fn export(model: &Path, format: &str, out: &Path) -> Result<()> {
         f => Err(format!("unknown --format '{f}' (bfm2017-h5, npz)")),
     }?;
     eprintln!("exported {} -> {} ({format})", model.display(), out.display());
-    Ok(())
+    Ok(json!({"model": model, "format": format, "out": out}))
 }
 
 #[cfg(feature = "hdf5")]
@@ -336,7 +342,7 @@ fn import_h5(_: &Path) -> Result<MorphableModel> {
     Err(NO_HDF5.into())
 }
 
-pub fn import(format: &str, input: &Path, out: &Path, expression_sd: f64) -> Result<()> {
+pub fn import(format: &str, input: &Path, out: &Path, expression_sd: f64) -> Result<Value> {
     let m = match format {
         "bfm2017-h5" => import_h5(input)?,
         "ict-npz" => {
@@ -354,10 +360,17 @@ pub fn import(format: &str, input: &Path, out: &Path, expression_sd: f64) -> Res
         m.identity.components(),
         m.expression.components()
     );
-    Ok(())
+    Ok(json!({
+        "input": input,
+        "format": format,
+        "out": out,
+        "vertices": m.vertex_count(),
+        "identity_components": m.identity.components(),
+        "expression_components": m.expression.components(),
+    }))
 }
 
-pub fn evaluate(manifest_path: &Path, out: &Path, folds: usize, samples: usize) -> Result<()> {
+pub fn evaluate(manifest_path: &Path, out: &Path, folds: usize, samples: usize) -> Result<Value> {
     use morphface::model::evaluate::{compactness, generalisation, specificity, write_curve_csv};
     let manifest = read_manifest(manifest_path)?;
     let first_neutral = manifest
@@ -438,7 +451,21 @@ pub fn evaluate(manifest_path: &Path, out: &Path, folds: usize, samples: usize) 
         "wrote compactness, generalisation and specificity as CSV and PNG to {}",
         out.display()
     );
-    Ok(())
+    let curve = |c: &[morphface::model::evaluate::CurvePoint]| -> Vec<Value> {
+        c.iter()
+            .map(|p| json!({"components": p.components, "mean": p.mean, "sd": p.sd}))
+            .collect()
+    };
+    Ok(json!({
+        "out": out,
+        "faces": manifest.faces.len(),
+        "folds": folds,
+        "samples": samples,
+        "compactness_identity": curve(&ci),
+        "compactness_expression": curve(&ce),
+        "generalisation": curve(&g),
+        "specificity": curve(&s),
+    }))
 }
 
 pub fn synth_faces(
@@ -448,7 +475,7 @@ pub fn synth_faces(
     expressions: &str,
     detail_mm: f64,
     seed: u64,
-) -> Result<()> {
+) -> Result<Value> {
     use morphface::model::ict::{Expression, IctModel};
     if !(detail_mm.is_finite() && detail_mm >= 0.0) {
         return Err(format!(
@@ -502,10 +529,15 @@ pub fn synth_faces(
         dir.display(),
         manifest.display()
     );
-    Ok(())
+    Ok(json!({
+        "identities": count,
+        "expressions": list.iter().map(|e| e.name()).collect::<Vec<_>>(),
+        "faces": count * list.len(),
+        "manifest": manifest,
+    }))
 }
 
-pub fn caricature(model_path: &Path, mesh_path: &Path, factor: f64, out: &Path) -> Result<()> {
+pub fn caricature(model_path: &Path, mesh_path: &Path, factor: f64, out: &Path) -> Result<Value> {
     if !factor.is_finite() {
         return Err(format!("--factor must be finite, got {factor}"));
     }
@@ -537,15 +569,23 @@ pub fn caricature(model_path: &Path, mesh_path: &Path, factor: f64, out: &Path) 
     )
     .map_err(|e| e.to_string())?;
     eprintln!("caricature x{factor} of {} -> {}", mesh_path.display(), out.display());
-    Ok(())
+    Ok(json!({
+        "mesh": mesh_path,
+        "out": out,
+        "factor": factor,
+        "fit_rms_residual": fit.rms_residual,
+        "identity_norm_sd": norm(&fit.coefficients.identity),
+        "caricature_identity_norm_sd": norm(&c.identity),
+    }))
 }
 
-pub fn sample(model_path: &Path, out: &Path, count: usize, spread: f64, neutral: bool, seed: u64) -> Result<()> {
+pub fn sample(model_path: &Path, out: &Path, count: usize, spread: f64, neutral: bool, seed: u64) -> Result<Value> {
     if !(spread.is_finite() && spread >= 0.0) || count == 0 || count > 100_000 {
         return Err("--count must be in 1..=100000 and --spread finite and non-negative".into());
     }
     let model = MorphableModel::load(model_path).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut files = Vec::with_capacity(count);
     for i in 0..count {
         let mut c = model.random_coefficients(seed.wrapping_add(i as u64));
         c.identity.iter_mut().for_each(|x| *x *= spread);
@@ -554,14 +594,15 @@ pub fn sample(model_path: &Path, out: &Path, count: usize, spread: f64, neutral:
             c.expression.clear();
         }
         let mesh = model.mesh(&c).map_err(|e| e.to_string())?;
-        io::write_mesh(out.join(format!("sample_{i:04}.ply")), &mesh, WriteOptions::default())
-            .map_err(|e| e.to_string())?;
+        let path = out.join(format!("sample_{i:04}.ply"));
+        io::write_mesh(&path, &mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
+        files.push(json!({"file": path, "identity": c.identity, "expression": c.expression}));
     }
     eprintln!("wrote {count} random faces to {}", out.display());
-    Ok(())
+    Ok(json!({"out": out, "count": count, "spread": spread, "neutral": neutral, "seed": seed, "samples": files}))
 }
 
-pub fn animate(model_path: &Path, face: &Path, expression: &Path, frames: usize, out: &Path) -> Result<()> {
+pub fn animate(model_path: &Path, face: &Path, expression: &Path, frames: usize, out: &Path) -> Result<Value> {
     if !(2..=10_000).contains(&frames) {
         return Err(format!("--frames must be in 2..=10000, got {frames}"));
     }
@@ -602,5 +643,12 @@ pub fn animate(model_path: &Path, face: &Path, expression: &Path, frames: usize,
         face.display(),
         expression.display()
     );
-    Ok(())
+    Ok(json!({
+        "out": out,
+        "frames": frames,
+        "face_fit_rms_residual": person.rms_residual,
+        "expression_fit_rms_residual": expr.rms_residual,
+        "identity": person.coefficients.identity,
+        "expression": end.expression,
+    }))
 }
