@@ -714,12 +714,16 @@ typedef struct mf_correspondence_report {
 #define MF_ERROR_CANCELLED 9
 
 /**
- * The scan does not overlap the aligned template (no correspondence at all).
+ * No template vertex found a correspondence: the scan does not overlap the
+ * aligned template, or the correspondence rules rejected every candidate
+ * (the message gives the count per rule).
  */
 #define MF_ERROR_NO_OVERLAP 10
 
 /**
- * The registration diverged or its linear system was singular.
+ * The registration diverged (non-finite vertices) or its linear system was
+ * singular; the message says which. Also a model fit whose normal
+ * equations were singular or whose coefficients were not finite.
  */
 #define MF_ERROR_NOT_CONVERGED 11
 

@@ -145,7 +145,7 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64, max_flipped_fraction: 
             .sum::<f64>()
             / errs.len() as f64;
         println!(
-            "{:<22} scan {:>6} v | visible error {:.3} mm ({:.2} % IOD), landmark-only similarity {:.2} mm | p2s median {:.3} mm | {} corresponded | {:.2} s (prior {:.2}, corr {:.2}, fact {:.2}, solve {:.2}) | {} flipped",
+            "{:<22} scan {:>6} v | visible error {:.3} mm ({:.2} % IOD), landmark-only similarity {:.2} mm | p2s median {:.3} mm | {} corresponded | {:.2} s (prior {:.2}, corr {:.2}, fact {:.2}, solve {:.2}) | {} flipped | {} reoriented",
             case.name,
             s.scan.vertex_count(),
             mean,
@@ -158,7 +158,8 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64, max_flipped_fraction: 
             r.timings.correspondences,
             r.timings.factorisation,
             r.timings.solves,
-            r.metrics.flipped_triangles
+            r.metrics.flipped_triangles,
+            r.scan_triangles_reoriented
         );
         total += mean;
         worst = worst.max(mean);

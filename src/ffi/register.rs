@@ -10,9 +10,13 @@ use std::ffi::c_void;
 
 /// Registration was cancelled by the progress callback.
 pub const MF_ERROR_CANCELLED: mf_status = 9;
-/// The scan does not overlap the aligned template (no correspondence at all).
+/// No template vertex found a correspondence: the scan does not overlap the
+/// aligned template, or the correspondence rules rejected every candidate
+/// (the message gives the count per rule).
 pub const MF_ERROR_NO_OVERLAP: mf_status = 10;
-/// The registration diverged or its linear system was singular.
+/// The registration diverged (non-finite vertices) or its linear system was
+/// singular; the message says which. Also a model fit whose normal
+/// equations were singular or whose coefficients were not finite.
 pub const MF_ERROR_NOT_CONVERGED: mf_status = 11;
 
 /// A registration template: mesh, landmark vertices, regions (neck, back of
@@ -86,10 +90,10 @@ impl From<RegisterError> for FfiError {
         use super::status::{MF_ERROR_DEGENERATE, MF_ERROR_INVALID_ARGUMENT};
         let status = match &e {
             RegisterError::Scan(m) | RegisterError::Template(m) => FfiError::from(m.clone()).status,
-            RegisterError::Landmarks(_) => MF_ERROR_DEGENERATE,
+            RegisterError::Landmarks(_) | RegisterError::ScanLandmarks(_) => MF_ERROR_DEGENERATE,
             RegisterError::LandmarkCount { .. } | RegisterError::Invalid(_) => MF_ERROR_INVALID_ARGUMENT,
             RegisterError::Solve(_) | RegisterError::Diverged { .. } => MF_ERROR_NOT_CONVERGED,
-            RegisterError::NoOverlap => MF_ERROR_NO_OVERLAP,
+            RegisterError::NoOverlap | RegisterError::AllCorrespondencesRejected { .. } => MF_ERROR_NO_OVERLAP,
             RegisterError::Cancelled => MF_ERROR_CANCELLED,
         };
         FfiError::new(status, e.to_string())

@@ -416,6 +416,73 @@ pub fn inconsistently_oriented_edges(mesh: &TriMesh, edges: &Edges) -> Vec<u32> 
         .collect()
 }
 
+/// Patches of consistently oriented triangles, from [`orientation_patches`].
+#[derive(Clone, Debug, Default)]
+pub struct OrientationPatches {
+    /// The patch of every triangle.
+    pub triangle_patch: Vec<u32>,
+    /// Whether a triangle must be flipped to agree with its patch's seed
+    /// (the patch's first triangle).
+    pub flip: Vec<bool>,
+    /// Triangles per patch.
+    pub triangle_counts: Vec<usize>,
+}
+
+/// Groups triangles into patches that can be oriented consistently: a
+/// breadth-first walk from each unvisited triangle crosses every edge shared
+/// by exactly two triangles, marking the neighbour for flipping when both
+/// traverse the edge in the same direction. Non-manifold and boundary edges
+/// are not crossed, so a patch is at most a connected component. A patch is
+/// orientable as found unless it is a Möbius-like surface, where the walk's
+/// choice is kept. Flipping every marked triangle makes each patch
+/// consistently oriented; a whole patch may still face the wrong way, which
+/// only outside knowledge (a view direction, a template) can tell.
+pub fn orientation_patches(mesh: &TriMesh, edges: &Edges) -> OrientationPatches {
+    let nt = mesh.triangle_count();
+    let neighbours = triangle_neighbors(mesh, edges);
+    // Direction in which triangle t traverses its k-th edge.
+    let forward = |t: usize, k: usize| {
+        let tri = mesh.triangles[t];
+        tri[k] < tri[(k + 1) % 3]
+    };
+    let mut patch = vec![u32::MAX; nt];
+    let mut flip = vec![false; nt];
+    let mut counts = Vec::new();
+    let mut queue = std::collections::VecDeque::new();
+    for seed in 0..nt {
+        if patch[seed] != u32::MAX {
+            continue;
+        }
+        let id = counts.len() as u32;
+        patch[seed] = id;
+        queue.push_back(seed);
+        let mut count = 0;
+        while let Some(t) = queue.pop_front() {
+            count += 1;
+            for k in 0..3 {
+                let g = neighbours[t][k];
+                if g == u32::MAX || patch[g as usize] != u32::MAX {
+                    continue;
+                }
+                let g = g as usize;
+                let e = edges.triangle_edges[t][k];
+                let kg = (0..3).find(|&j| edges.triangle_edges[g][j] == e).expect("g uses e");
+                // Consistent neighbours traverse the shared edge in opposite directions.
+                let same_direction = forward(t, k) == forward(g, kg);
+                flip[g] = flip[t] ^ same_direction;
+                patch[g] = id;
+                queue.push_back(g);
+            }
+        }
+        counts.push(count);
+    }
+    OrientationPatches {
+        triangle_patch: patch,
+        flip,
+        triangle_counts: counts,
+    }
+}
+
 /// Euler characteristic V - E + F over the referenced vertices.
 pub fn euler_characteristic(mesh: &TriMesh, edges: &Edges) -> i64 {
     let referenced = mesh.vertex_count() - unreferenced_vertices(mesh).len();
@@ -440,6 +507,26 @@ mod tests {
         assert_eq!(loops.len(), 1);
         // Counter-clockwise seen from +z (the normal side): 0 -> 1 -> 2 -> 3 -> 7 ...
         assert_eq!(loops[0], vec![0, 1, 2, 3, 7, 11, 15, 14, 13, 12, 8, 4]);
+    }
+
+    #[test]
+    fn orientation_patches_undo_scattered_flips() {
+        let reference = grid(6, |x, y| 0.1 * x * y);
+        let mut m = reference.clone();
+        for t in (0..m.triangle_count()).filter(|t| t % 3 == 1 || t % 7 == 5) {
+            m.triangles[t].swap(1, 2);
+        }
+        assert!(!inconsistently_oriented_edges(&m, &Edges::new(&m)).is_empty());
+        let p = orientation_patches(&m, &Edges::new(&m));
+        assert_eq!(p.triangle_counts, vec![m.triangle_count()]);
+        for (t, &f) in p.flip.iter().enumerate() {
+            if f {
+                m.triangles[t].swap(1, 2);
+            }
+        }
+        assert!(inconsistently_oriented_edges(&m, &Edges::new(&m)).is_empty());
+        // The seed (triangle 0) keeps its winding, so the grid is now as built.
+        assert_eq!(m.triangles, reference.triangles);
     }
 
     #[test]

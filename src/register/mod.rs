@@ -114,6 +114,45 @@ impl Default for RegistrationOptions {
     }
 }
 
+impl RegistrationOptions {
+    /// Checks that every weight and limit is finite and in range, naming the first that is not.
+    pub fn validate(&self) -> Result<(), RegisterError> {
+        let bad =
+            |what: &str, v: f64| RegisterError::Invalid(format!("{what} must be finite and non-negative, got {v}"));
+        if self.stiffness.is_empty() || self.stiffness.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
+            return Err(RegisterError::Invalid(format!(
+                "the stiffness schedule needs positive finite values, got {:?}",
+                self.stiffness
+            )));
+        }
+        if self.iterations_per_stage == 0 {
+            return Err(RegisterError::Invalid("iterations_per_stage must be at least 1".into()));
+        }
+        let scalars = [
+            ("landmark_weight[0]", self.landmark_weight[0]),
+            ("landmark_weight[1]", self.landmark_weight[1]),
+            ("normal_weight", self.normal_weight),
+            ("distance_limit[0]", self.distance_limit[0]),
+            ("distance_limit[1]", self.distance_limit[1]),
+            ("robust_scale", self.robust_scale),
+            ("constraint_weight", self.constraint_weight),
+        ];
+        for (what, v) in scalars {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(what, v));
+            }
+        }
+        if let Some(k) = self.clean_distance_iod {
+            if !(k.is_finite() && k > 0.0) {
+                return Err(RegisterError::Invalid(format!(
+                    "clean_distance_iod must be positive and finite, got {k}"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Why a registration failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RegisterError {
@@ -129,6 +168,22 @@ pub enum RegisterError {
     Solve(#[from] SolveError),
     #[error("no scan point corresponds to the template after alignment: the scan does not overlap the face")]
     NoOverlap,
+    #[error(
+        "every template vertex's correspondence was rejected (no scan point {no_target}, scan boundary {boundary}, \
+         normals disagree {normal}, too far {distance}, crossing the template {crossing}): the scan is near the \
+         face but the rules refuse it; loosen them or check the landmarks"
+    )]
+    AllCorrespondencesRejected {
+        no_target: usize,
+        boundary: usize,
+        normal: usize,
+        distance: usize,
+        crossing: usize,
+    },
+    #[error(
+        "scan landmarks: {0} (at least 3 present and spread over the face are needed: they fix the scan's pose and units)"
+    )]
+    ScanLandmarks(RigidError),
     #[error("the registration diverged (non-finite vertices at stage {stage})")]
     Diverged { stage: usize },
     #[error("the registration was cancelled")]
@@ -191,6 +246,10 @@ pub struct Registration {
     pub alignment: Similarity,
     pub landmark_inliers: Vec<bool>,
     pub scan_vertices_removed: usize,
+    /// Scan triangles whose winding was reversed: to agree with their
+    /// neighbours, or, for a whole patch facing inwards, with the aligned
+    /// template (merged views wound differently, inverted exports).
+    pub scan_triangles_reoriented: usize,
     pub metrics: Metrics,
     pub log: Vec<IterationLog>,
     pub timings: Timings,
@@ -275,6 +334,74 @@ fn clean_scan(scan: &mut TriMesh, template: &TriMesh, limit: f64) -> Result<usiz
     Ok(before - scan.vertex_count())
 }
 
+/// Makes the scan's triangles agree in orientation with their neighbours and
+/// turns each consistently oriented patch that faces away from the aligned
+/// template (area-weighted normal disagreement at the closest template
+/// points over 4 times the agreement), so that the normal-compatibility rule sees a scan
+/// whose views were wound differently as it is. Returns the triangles flipped.
+fn orient_scan(scan: &mut TriMesh, template: &TriMesh) -> Result<usize, RegisterError> {
+    let edges = Edges::new(scan);
+    let patches = crate::mesh::topology::orientation_patches(scan, &edges);
+    for (tri, &flip) in scan.triangles.iter_mut().zip(&patches.flip) {
+        if flip {
+            tri.swap(1, 2);
+        }
+    }
+    // Vote on a bounded sample of each patch's triangles.
+    const SAMPLES_PER_PATCH: usize = 512;
+    let mut seen = vec![0usize; patches.triangle_counts.len()];
+    let mut sample = Vec::new();
+    for (t, &p) in patches.triangle_patch.iter().enumerate() {
+        let stride = patches.triangle_counts[p as usize].div_ceil(SAMPLES_PER_PATCH);
+        if seen[p as usize] % stride == 0 {
+            sample.push(t);
+        }
+        seen[p as usize] += 1;
+    }
+    let centroids: Vec<Point3<f64>> = sample
+        .iter()
+        .map(|&t| {
+            let [a, b, c] = scan.triangle_points(t);
+            Point3::from((a.coords + b.coords + c.coords) / 3.0)
+        })
+        .collect();
+    let surface = SurfaceIndex::new(template).map_err(RegisterError::Template)?;
+    let template_normals = crate::mesh::geometry::face_normals(template);
+    let hits = surface.closest_points(&centroids, f64::INFINITY);
+    // Agreement and disagreement per patch, area-weighted.
+    let mut agree = vec![0.0f64; patches.triangle_counts.len()];
+    let mut disagree = vec![0.0f64; patches.triangle_counts.len()];
+    for (&t, hit) in sample.iter().zip(&hits) {
+        if let Some(h) = hit {
+            let [a, b, c] = scan.triangle_points(t);
+            // Twice the area times the unit normal: larger triangles count more.
+            let d = (b - a).cross(&(c - a)).dot(&template_normals[h.triangle as usize]);
+            let p = patches.triangle_patch[t] as usize;
+            if d >= 0.0 {
+                agree[p] += d;
+            } else {
+                disagree[p] -= d;
+            }
+        }
+    }
+    // A patch facing inwards disagrees almost everywhere; one that merely
+    // lies where the template curls (lips, ears) disagrees in part.
+    let inward: Vec<bool> = agree.iter().zip(&disagree).map(|(&a, &d)| d > 4.0 * a).collect();
+    let mut flipped = patches.flip.iter().filter(|&&f| f).count();
+    for (t, tri) in scan.triangles.iter_mut().enumerate() {
+        if inward[patches.triangle_patch[t] as usize] {
+            tri.swap(1, 2);
+            // A triangle flipped twice is back to its input winding.
+            if patches.flip[t] {
+                flipped -= 1;
+            } else {
+                flipped += 1;
+            }
+        }
+    }
+    Ok(flipped)
+}
+
 /// Registers `template` onto `scan` given the scan's landmarks in the
 /// template's landmark order (NaN for missing ones; at least 3 present,
 /// not collinear), without a shape prior.
@@ -330,11 +457,8 @@ pub fn register_with_progress(
             scan: scan_landmarks.len(),
         });
     }
-    if options.stiffness.is_empty() || options.stiffness.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
-        return Err(RegisterError::Invalid(
-            "the stiffness schedule needs positive values".into(),
-        ));
-    }
+    options.validate()?;
+    crate::rigid::check_configuration(scan_landmarks).map_err(RegisterError::ScanLandmarks)?;
     // 1. Similarity from the landmarks the template has.
     let src = template.landmark_points(&template.mesh.positions);
     let a = align_landmarks_robust(&src, scan_landmarks, true)?;
@@ -366,6 +490,7 @@ pub fn register_with_progress(
     if work_scan.triangle_count() == 0 {
         return Err(RegisterError::NoOverlap);
     }
+    let reoriented = orient_scan(&mut work_scan, &aligned)?;
     let scan_index = SurfaceIndex::new(&work_scan).map_err(RegisterError::Scan)?;
     timings.cleaning = t.elapsed().as_secs_f64();
     tick(progress)?;
@@ -485,7 +610,13 @@ pub fn register_with_progress(
             );
             timings.correspondences += t.elapsed().as_secs_f64();
             if report.accepted == 0 && stage == 0 {
-                return Err(RegisterError::NoOverlap);
+                return Err(RegisterError::AllCorrespondencesRejected {
+                    no_target: report.no_target,
+                    boundary: report.boundary,
+                    normal: report.normal,
+                    distance: report.distance,
+                    crossing: report.crossing,
+                });
             }
             // Weights and targets per vertex (data + landmarks + constraints).
             let mut w = vec![0.0; n];
@@ -697,6 +828,7 @@ pub fn register_with_progress(
         alignment,
         landmark_inliers: a.inliers,
         scan_vertices_removed: removed,
+        scan_triangles_reoriented: reoriented,
         metrics,
         log,
         timings,
