@@ -185,6 +185,15 @@ pub fn read_mesh_from(reader: impl BufRead, format: Format) -> Result<TriMesh, I
         Format::Wrl => wrl::read(reader)?,
     };
     mesh.validate_indices()?;
+    // A file without a single vertex is a failed export or a cut file, never
+    // a useful mesh (a point cloud has vertices and no triangles, and is read).
+    if mesh.positions.is_empty() {
+        return Err(MeshError::Empty {
+            vertices: 0,
+            triangles: mesh.triangles.len(),
+        }
+        .into());
+    }
     Ok(mesh)
 }
 

@@ -75,10 +75,14 @@ pub fn read(mut reader: impl BufRead) -> Result<TriMesh, IoError> {
         ));
     }
     let mut corners: Vec<u32> = Vec::with_capacity(3);
+    // Inside a `solid` ... `endsolid` block (files may hold several solids).
+    let mut open = false;
     for (i, line) in text.lines().enumerate() {
         let n = i + 1;
         let words: Vec<&str> = line.split_whitespace().collect();
         match words.as_slice() {
+            ["solid", ..] => open = true,
+            ["endsolid", ..] => open = false,
             ["vertex", x, y, z] => {
                 let p = [
                     parse_f64(x, FORMAT, n)?,
@@ -110,6 +114,9 @@ pub fn read(mut reader: impl BufRead) -> Result<TriMesh, IoError> {
     }
     if !corners.is_empty() {
         return Err(IoError::truncated(FORMAT, "the last facet has no 'endloop'"));
+    }
+    if open {
+        return Err(IoError::truncated(FORMAT, "the solid has no 'endsolid' line"));
     }
     Ok(welder.mesh)
 }

@@ -50,7 +50,9 @@ pub enum MeshError {
         index: u64,
         vertex_count: usize,
     },
-    #[error("vertex {vertex} has a non-finite coordinate ({value} on axis {axis})")]
+    #[error(
+        "vertex {vertex} has a non-finite coordinate ({value} on axis {axis}); repair the mesh to drop such vertices"
+    )]
     NonFinite { vertex: usize, axis: usize, value: f64 },
     #[error("the {attribute} attribute has {len} entries, but the mesh has {expected} vertices")]
     AttributeLength {
