@@ -235,7 +235,10 @@ fn build_fit_reconstruct_from_the_command_line() {
         report["identity_norm_sd"].as_f64().unwrap(),
         report["caricature_identity_norm_sd"].as_f64().unwrap(),
     );
-    assert!((after - 2.0 * before).abs() < 1e-9 * before.max(1.0), "{before} -> {after}");
+    assert!(
+        (after - 2.0 * before).abs() < 1e-9 * before.max(1.0),
+        "{before} -> {after}"
+    );
     let coloured = dir.path().join("coloured.ply");
     let distances = dir.path().join("d.txt");
     ok(&morphface(&[
