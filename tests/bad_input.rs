@@ -419,18 +419,26 @@ fn non_manifold_edges() {
     assert!(report.triangles_detached >= 1);
     assert!(Edges::new(&r).non_manifold_edges().is_empty());
     // The real FLAME scan has 11; it registers with a small surface error.
-    let (flame, lm) = (
-        common::data_dir().join("scans/flame-demo/scan.ply"),
-        common::data_dir().join("scans/flame-demo/scan_lmks.txt"),
+    let data = common::data_dir().join("scans/flame-demo");
+    let mesh = io::read_mesh(data.join("scan.ply")).unwrap();
+    assert_eq!(Edges::new(&mesh).non_manifold_edges().len(), 11);
+    // Its 51 landmarks are iBUG 17-67 (no jaw line).
+    let mut landmarks = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); 17];
+    landmarks.extend(
+        io::landmarks::read_landmarks(data.join("scan_landmarks_ibug51.txt"))
+            .unwrap()
+            .points,
     );
-    if lm.exists() {
-        let mesh = io::read_mesh(&flame).unwrap();
-        assert!(!Edges::new(&mesh).non_manifold_edges().is_empty());
-        let landmarks = io::landmarks::read_landmarks(&lm).unwrap().points;
-        if landmarks.len() == 68 {
-            let r = register(&mesh, &landmarks).unwrap();
-            assert!(r.metrics.point_to_surface_percent_iod < 2.0, "{:?}", r.metrics);
-        }
+    assert_eq!(landmarks.len(), 68);
+    let mut repaired = mesh.clone();
+    repair(&mut repaired, &RepairOptions::default()).unwrap();
+    for (name, scan) in [("as read", &mesh), ("repaired", &repaired)] {
+        let r = register(scan, &landmarks).unwrap();
+        println!(
+            "FLAME scan {name}: {:.2} % IOD point-to-surface",
+            r.metrics.point_to_surface_percent_iod
+        );
+        assert!(r.metrics.point_to_surface_percent_iod < 1.5, "{:?}", r.metrics);
     }
 }
 
