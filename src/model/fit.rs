@@ -282,10 +282,23 @@ fn model_fit(
     rms_residual: f64,
 ) -> Result<ModelFit, ModelError> {
     let k = design.k();
+    // Never hand out a face with NaN vertices: a pose or noise estimate that
+    // ran away is reported as a numerical failure.
+    if !positions.iter().all(|p| p.iter().all(|x| x.is_finite())) || !(noise_sd.is_finite() && pose.scale.is_finite()) {
+        return Err(ModelError::Numerical(
+            "the fit diverged: the fitted face or its pose is not finite".into(),
+        ));
+    }
+    let vertex_sd = vertex_sd(design, &post.covariance, pose.scale)?;
+    if !vertex_sd.iter().all(|x| x.is_finite()) {
+        return Err(ModelError::Numerical(
+            "the posterior covariance is not finite (a singular or ill-conditioned system)".into(),
+        ));
+    }
     Ok(ModelFit {
         coefficients: design.coefficients(&post.alpha),
         pose,
-        vertex_sd: vertex_sd(design, &post.covariance, pose.scale)?,
+        vertex_sd,
         positions,
         noise_sd,
         weights,
