@@ -100,16 +100,31 @@ fn usable_pairs(src: &[Point3<f64>], dst: &[Point3<f64>], weights: Option<&[f64]
         .collect())
 }
 
+/// A power of two near the largest absolute value in `values` (1 when all
+/// are 0): dividing by it is exact and brings coordinates near 1, so that
+/// sums of squares neither overflow nor underflow whatever the units.
+fn power_of_two_near_max(values: impl Iterator<Item = f64>) -> f64 {
+    let m = values.map(f64::abs).fold(0.0, f64::max);
+    if m > 0.0 && m.is_finite() {
+        2f64.powi((m.log2().round() as i32).clamp(-1022, 1023))
+    } else {
+        1.0
+    }
+}
+
 /// Checks that points determine a rotation: at least 3, not coincident and
 /// not collinear (relative to their spread).
 pub fn check_configuration(points: &[Point3<f64>]) -> Result<(), RigidError> {
-    let pts: Vec<&Point3<f64>> = points.iter().filter(|p| p.iter().all(|x| x.is_finite())).collect();
-    if pts.len() < 3 {
+    let finite: Vec<&Point3<f64>> = points.iter().filter(|p| p.iter().all(|x| x.is_finite())).collect();
+    if finite.len() < 3 {
         return Err(RigidError::TooFewPoints {
-            usable: pts.len(),
+            usable: finite.len(),
             needed: 3,
         });
     }
+    let k = power_of_two_near_max(finite.iter().flat_map(|p| p.iter().copied()));
+    let scaled: Vec<Point3<f64>> = finite.iter().map(|p| Point3::from(p.coords / k)).collect();
+    let pts: Vec<&Point3<f64>> = scaled.iter().collect();
     let c: Vector3<f64> = pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / pts.len() as f64;
     let cov: Matrix3<f64> = pts.iter().map(|p| (p.coords - c) * (p.coords - c).transpose()).sum();
     let mut s = nalgebra::SymmetricEigen::new(cov).eigenvalues;
@@ -136,15 +151,21 @@ pub fn umeyama(
     let idx = usable_pairs(src, dst, weights)?;
     let sp: Vec<Point3<f64>> = idx.iter().map(|&i| src[i]).collect();
     check_configuration(&sp)?;
-    let w = |i: usize| weights.map_or(1.0, |w| w[i]);
+    // Solved on exactly rescaled copies (coordinates and weights near 1), so
+    // that any units, from nanometres to light years, give the same answer.
+    let ks = power_of_two_near_max(idx.iter().flat_map(|&i| src[i].iter().copied()));
+    let kd = power_of_two_near_max(idx.iter().flat_map(|&i| dst[i].iter().copied()));
+    let kw = power_of_two_near_max(idx.iter().map(|&i| weights.map_or(1.0, |w| w[i])));
+    let w = |i: usize| weights.map_or(1.0, |w| w[i]) / kw;
+    let (s, d) = (|i: usize| src[i].coords / ks, |i: usize| dst[i].coords / kd);
     let total: f64 = idx.iter().map(|&i| w(i)).sum();
-    let ms: Vector3<f64> = idx.iter().map(|&i| src[i].coords * w(i)).sum::<Vector3<f64>>() / total;
-    let md: Vector3<f64> = idx.iter().map(|&i| dst[i].coords * w(i)).sum::<Vector3<f64>>() / total;
+    let ms: Vector3<f64> = idx.iter().map(|&i| s(i) * w(i)).sum::<Vector3<f64>>() / total;
+    let md: Vector3<f64> = idx.iter().map(|&i| d(i) * w(i)).sum::<Vector3<f64>>() / total;
     let mut cov = Matrix3::zeros();
     let mut var_s = 0.0;
     for &i in &idx {
-        let a = src[i].coords - ms;
-        let b = dst[i].coords - md;
+        let a = s(i) - ms;
+        let b = d(i) - md;
         cov += b * a.transpose() * w(i);
         var_s += a.norm_squared() * w(i);
     }
@@ -152,28 +173,41 @@ pub fn umeyama(
     var_s /= total;
     let svd = cov.svd(true, true);
     let (u, v_t) = (svd.u.expect("U"), svd.v_t.expect("Vᵀ"));
-    let d = svd.singular_values;
+    let sv = svd.singular_values;
     let mut sign = Matrix3::identity();
     if u.determinant() * v_t.determinant() < 0.0 {
         sign[(2, 2)] = -1.0;
     }
     // The SVD sorts singular values in decreasing order: the reflection fix flips the smallest.
     let r = u * sign * v_t;
+    // In the rescaled frames: d = s' R s + t'; back in the callers' units
+    // the scale is s' kd / ks and the translation t' kd.
     let scale = if with_scale {
-        let trace = d[0] * sign[(0, 0)] + d[1] * sign[(1, 1)] + d[2] * sign[(2, 2)];
+        let trace = sv[0] * sign[(0, 0)] + sv[1] * sign[(1, 1)] + sv[2] * sign[(2, 2)];
         trace / var_s
     } else {
-        1.0
+        ks / kd
     };
     if !(scale.is_finite() && scale > 0.0) {
         return Err(RigidError::Degenerate("such that no positive scale fits"));
     }
     let rotation = Rotation3::from_matrix_unchecked(r);
-    Ok(Similarity {
-        scale,
+    let t = (md - rotation * ms * scale) * kd;
+    let result = Similarity {
+        scale: scale * kd / ks,
         rotation,
-        translation: md - rotation * ms * scale,
-    })
+        translation: t,
+    };
+    if !(result.scale.is_finite()
+        && result.scale > 0.0
+        && result.translation.iter().chain(result.rotation.matrix().iter()).all(|x| x.is_finite()))
+    {
+        return Err(RigidError::Invalid(format!(
+            "the similarity between these point sets is not representable in double precision (scale {:e})",
+            result.scale
+        )));
+    }
+    Ok(result)
 }
 
 /// A robust landmark alignment and which landmarks it trusted.
@@ -352,6 +386,30 @@ mod tests {
                 .metric_distance(&dst[5].coords)
                 < 1e-12
         );
+    }
+
+    #[test]
+    fn umeyama_is_the_same_in_any_units() {
+        // Coordinates whose squares overflow or underflow f64, and huge weights.
+        let src = cloud(30);
+        let t = known();
+        let dst: Vec<_> = src.iter().map(|p| t.apply(p)).collect();
+        let reference = umeyama(&src, &dst, None, true).unwrap();
+        for (ks, kd) in [(1e200, 1.0), (1.0, 1e-200), (1e-150, 1e150), (1e300, 1e300)] {
+            let s: Vec<_> = src.iter().map(|p| Point3::from(p.coords * ks)).collect();
+            let d: Vec<_> = dst.iter().map(|p| Point3::from(p.coords * kd)).collect();
+            let w = vec![1e300; s.len()];
+            let est = umeyama(&s, &d, Some(&w), true).unwrap();
+            assert!((est.scale / (reference.scale * kd / ks) - 1.0).abs() < 1e-12, "{ks} {kd}");
+            assert!(rotation_angle_deg(&(est.rotation * reference.rotation.inverse())) < 1e-9);
+            assert!((est.translation / kd - reference.translation).norm() < 1e-12);
+            let rigid = umeyama(&s, &d, None, false).unwrap();
+            assert_eq!(rigid.scale, 1.0);
+        }
+        // A scale beyond f64 is an error, not an infinite transform.
+        let s: Vec<_> = src.iter().map(|p| Point3::from(p.coords * 1e-300)).collect();
+        let d: Vec<_> = dst.iter().map(|p| Point3::from(p.coords * 1e300)).collect();
+        assert!(matches!(umeyama(&s, &d, None, true), Err(RigidError::Invalid(_))));
     }
 
     #[test]
