@@ -743,16 +743,7 @@ fn sample_files(dir: &Path) -> Vec<(std::path::PathBuf, bool)> {
         files.push((p, false));
     }
     let wrl = dir.join("g.wrl");
-    let mut text = String::from("#VRML V2.0 utf8\nShape { geometry IndexedFaceSet {\n coord Coordinate { point [\n");
-    for p in &mesh.positions {
-        text.push_str(&format!("{} {} {},\n", p.x, p.y, p.z));
-    }
-    text.push_str("] }\n coordIndex [\n");
-    for t in &mesh.triangles {
-        text.push_str(&format!("{}, {}, {}, -1,\n", t[0], t[1], t[2]));
-    }
-    text.push_str("] } }\n");
-    std::fs::write(&wrl, text).unwrap();
+    std::fs::write(&wrl, common::vrml_text(&mesh)).unwrap();
     files.push((wrl, false));
     let lm = dir.join("h.txt");
     io::landmarks::write_landmarks_text(&lm, &mesh.positions[..68]).unwrap();

@@ -57,21 +57,6 @@ fn patch(mesh: &TriMesh, count: usize) -> (TriMesh, Vec<u32>) {
     (TriMesh::new(positions, triangles), kept)
 }
 
-fn wrl(mesh: &TriMesh) -> String {
-    let mut s = String::from(
-        "#VRML V2.0 utf8\nTransform { children [ Shape {\n geometry IndexedFaceSet {\n  coord Coordinate { point [\n",
-    );
-    for p in &mesh.positions {
-        s.push_str(&format!("   {} {} {},\n", p.x, p.y, p.z));
-    }
-    s.push_str("  ] }\n  coordIndex [\n");
-    for t in &mesh.triangles {
-        s.push_str(&format!("   {}, {}, {}, -1,\n", t[0], t[1], t[2]));
-    }
-    s.push_str("  ]\n } } ] }\n");
-    s
-}
-
 #[test]
 #[ignore = "writes the committed seed corpora; run by hand"]
 fn write_fuzz_seeds() {
@@ -102,7 +87,7 @@ fn write_fuzz_seeds() {
             .unwrap();
             std::fs::write(seeds_dir(target).join(format!("{name}.{ext}")), bytes).unwrap();
         }
-        std::fs::write(seeds_dir("read_wrl").join(format!("{name}.wrl")), wrl(&p)).unwrap();
+        std::fs::write(seeds_dir("read_wrl").join(format!("{name}.wrl")), common::vrml_text(&p)).unwrap();
     }
     // The C API target decodes a points view and a triangles view: real
     // patches scaled into its plausible-coordinate range (a byte b is

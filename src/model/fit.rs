@@ -284,7 +284,8 @@ fn model_fit(
     let k = design.k();
     // Never hand out a face with NaN vertices: a pose or noise estimate that
     // ran away is reported as a numerical failure.
-    if !positions.iter().all(|p| p.iter().all(|x| x.is_finite())) || !(noise_sd.is_finite() && pose.scale.is_finite()) {
+    let finite = positions.iter().all(|p| p.iter().all(|x| x.is_finite()));
+    if !(finite && noise_sd.is_finite() && pose.scale.is_finite()) {
         return Err(ModelError::Numerical(
             "the fit diverged: the fitted face or its pose is not finite".into(),
         ));

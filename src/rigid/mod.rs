@@ -200,7 +200,11 @@ pub fn umeyama(
     };
     if !(result.scale.is_finite()
         && result.scale > 0.0
-        && result.translation.iter().chain(result.rotation.matrix().iter()).all(|x| x.is_finite()))
+        && result
+            .translation
+            .iter()
+            .chain(result.rotation.matrix().iter())
+            .all(|x| x.is_finite()))
     {
         return Err(RigidError::Invalid(format!(
             "the similarity between these point sets is not representable in double precision (scale {:e})",
@@ -400,7 +404,10 @@ mod tests {
             let d: Vec<_> = dst.iter().map(|p| Point3::from(p.coords * kd)).collect();
             let w = vec![1e300; s.len()];
             let est = umeyama(&s, &d, Some(&w), true).unwrap();
-            assert!((est.scale / (reference.scale * kd / ks) - 1.0).abs() < 1e-12, "{ks} {kd}");
+            assert!(
+                (est.scale / (reference.scale * kd / ks) - 1.0).abs() < 1e-12,
+                "{ks} {kd}"
+            );
             assert!(rotation_angle_deg(&(est.rotation * reference.rotation.inverse())) < 1e-9);
             assert!((est.translation / kd - reference.translation).norm() < 1e-12);
             let rigid = umeyama(&s, &d, None, false).unwrap();

@@ -33,3 +33,20 @@ pub fn real_scans() -> Vec<(&'static str, PathBuf)> {
         ("nricp-missing", d.join("nricp/faceTargetMissing.ply")),
     ]
 }
+
+/// A mesh as VRML 2.0 text (one IndexedFaceSet), which the library reads
+/// but does not write: for reader tests and fuzz seeds.
+pub fn vrml_text(mesh: &morphface::TriMesh) -> String {
+    let mut s = String::from(
+        "#VRML V2.0 utf8\nTransform { children [ Shape {\n geometry IndexedFaceSet {\n  coord Coordinate { point [\n",
+    );
+    for p in &mesh.positions {
+        s.push_str(&format!("   {} {} {},\n", p.x, p.y, p.z));
+    }
+    s.push_str("  ] }\n  coordIndex [\n");
+    for t in &mesh.triangles {
+        s.push_str(&format!("   {}, {}, {}, -1,\n", t[0], t[1], t[2]));
+    }
+    s.push_str("  ]\n } } ] }\n");
+    s
+}
