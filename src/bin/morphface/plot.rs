@@ -57,6 +57,9 @@ pub fn curves(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[
         .x_desc(x_label)
         .y_desc(y_label)
         .label_style(("sans-serif", 13))
+        // Components are counts: whole-number ticks, and a quiet grid.
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .light_line_style(WHITE)
         .draw()
         .map_err(|x| e(&x))?;
     for (i, s) in series.iter().enumerate() {
@@ -93,6 +96,18 @@ pub fn curves(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[
     }
     chart
         .configure_series_labels()
+        // Out of the curves' way: they end high (compactness) or low (errors).
+        .position(
+            if series
+                .iter()
+                .filter_map(|s| s.points.last())
+                .any(|p| p.mean > 0.5 * y_max)
+            {
+                SeriesLabelPosition::LowerRight
+            } else {
+                SeriesLabelPosition::UpperRight
+            },
+        )
         .label_font(("sans-serif", 14))
         .border_style(BLACK)
         .background_style(WHITE.mix(0.9))
