@@ -589,7 +589,10 @@ pub unsafe extern "C" fn mf_mesh_components(
     })
 }
 
-fn copy_out<T: Copy>(out: *mut T, count: usize, values: &[T], what: &str) -> Result<(), FfiError> {
+/// Copies `values` into a caller array of `count` elements (`what` names it
+/// in the errors): `MF_ERROR_BUFFER_TOO_SMALL` when it is short, NULL allowed
+/// only when there is nothing to copy.
+pub(crate) fn copy_out<T: Copy>(out: *mut T, count: usize, values: &[T], what: &str) -> Result<(), FfiError> {
     if count < values.len() {
         return Err(FfiError::new(
             MF_ERROR_BUFFER_TOO_SMALL,

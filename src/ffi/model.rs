@@ -1,11 +1,9 @@
 //! The two-PCA morphable model: building, loading, saving, generating,
 //! fitting and reconstructing.
 
-use super::mesh::mf_mesh;
+use super::mesh::{copy_out, mf_mesh};
 use super::register::MF_ERROR_NOT_CONVERGED;
-use super::status::{
-    FfiError, MF_ERROR_BUFFER_TOO_SMALL, MF_ERROR_INVALID_ARGUMENT, MF_ERROR_UNSUPPORTED, boundary, mf_status,
-};
+use super::status::{FfiError, MF_ERROR_INVALID_ARGUMENT, MF_ERROR_UNSUPPORTED, boundary, mf_status};
 use super::{c_path, out_ptr, reference};
 use crate::model::build::{BuildOptions, ExpressionOrigin, PcaMethod, TrainingFace, Truncation, build_model};
 use crate::model::fit::{FitOptions, ModelFit, fit_mesh};
@@ -382,16 +380,9 @@ unsafe fn write_pair(
         (identity, identity_count, values[0], "identity"),
         (expression, expression_count, values[1], "expression"),
     ] {
-        if dst.is_null() {
-            continue;
+        if !dst.is_null() {
+            copy_out(dst, count, src, &format!("{name} (of {what})"))?;
         }
-        if count < src.len() {
-            return Err(FfiError::new(
-                MF_ERROR_BUFFER_TOO_SMALL,
-                format!("{name}_count is {count}, {what} has {}", src.len()),
-            ));
-        }
-        unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), dst, src.len()) };
     }
     Ok(())
 }
@@ -703,15 +694,7 @@ pub unsafe extern "C" fn mf_fit_vertex_sd(fit: *const mf_fit, out: *mut f64, cou
     boundary(|| {
         let f = unsafe { reference(fit, "fit") }?;
         let out = out_ptr(out, "out")?;
-        let sd = &f.fit.vertex_sd;
-        if count < sd.len() {
-            return Err(FfiError::new(
-                MF_ERROR_BUFFER_TOO_SMALL,
-                format!("count is {count}, the model has {} vertices", sd.len()),
-            ));
-        }
-        unsafe { std::ptr::copy_nonoverlapping(sd.as_ptr(), out, sd.len()) };
-        Ok(())
+        copy_out(out, count, &f.fit.vertex_sd, "out (one standard deviation per vertex)")
     })
 }
 
