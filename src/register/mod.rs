@@ -299,7 +299,12 @@ fn curve_plane_point(curve: &[Point3<f64>], p: &Point3<f64>, n: &Vector3<f64>) -
 
 /// Removes scan vertices farther than `limit` from the aligned template and
 /// components smaller than 1% of the largest; returns how many were removed.
-fn clean_scan(scan: &mut TriMesh, template: &TriMesh, limit: f64) -> Result<usize, RegisterError> {
+fn clean_scan(
+    scan: &mut TriMesh,
+    template: &TriMesh,
+    surface: &SurfaceIndex,
+    limit: f64,
+) -> Result<usize, RegisterError> {
     let before = scan.vertex_count();
     // Most scan points decide on the nearest template *vertex* (a kd-tree is
     // several times faster than exact surface queries): the surface is no
@@ -315,7 +320,6 @@ fn clean_scan(scan: &mut TriMesh, template: &TriMesh, limit: f64) -> Result<usiz
     let unsure: Vec<usize> = (0..nearest.len())
         .filter(|&i| nearest[i].is_some_and(|(_, d)| d > limit && d <= limit + longest))
         .collect();
-    let surface = SurfaceIndex::new(template).map_err(RegisterError::Template)?;
     let exact = surface.closest_points(&unsure.iter().map(|&i| scan.positions[i]).collect::<Vec<_>>(), limit);
     let mut keep: Vec<bool> = nearest.iter().map(|h| h.is_some_and(|(_, d)| d <= limit)).collect();
     for (&i, h) in unsure.iter().zip(&exact) {
@@ -339,7 +343,7 @@ fn clean_scan(scan: &mut TriMesh, template: &TriMesh, limit: f64) -> Result<usiz
 /// template (area-weighted normal disagreement at the closest template
 /// points over 4 times the agreement), so that the normal-compatibility rule sees a scan
 /// whose views were wound differently as it is. Returns the triangles flipped.
-fn orient_scan(scan: &mut TriMesh, template: &TriMesh) -> Result<usize, RegisterError> {
+fn orient_scan(scan: &mut TriMesh, template: &TriMesh, surface: &SurfaceIndex) -> Result<usize, RegisterError> {
     let edges = Edges::new(scan);
     let patches = crate::mesh::topology::orientation_patches(scan, &edges);
     for (tri, &flip) in scan.triangles.iter_mut().zip(&patches.flip) {
@@ -365,7 +369,6 @@ fn orient_scan(scan: &mut TriMesh, template: &TriMesh) -> Result<usize, Register
             Point3::from((a.coords + b.coords + c.coords) / 3.0)
         })
         .collect();
-    let surface = SurfaceIndex::new(template).map_err(RegisterError::Template)?;
     let template_normals = crate::mesh::geometry::face_normals(template);
     let hits = surface.closest_points(&centroids, f64::INFINITY);
     // Agreement and disagreement per patch, area-weighted.
@@ -483,14 +486,16 @@ pub fn register_with_progress(
     // 2. Cleaning.
     let t = Instant::now();
     let mut work_scan = TriMesh::new(scan.positions.clone(), scan.triangles.clone());
+    // The aligned template's surface, for cleaning and for orienting the scan.
+    let template_surface = SurfaceIndex::new(&aligned).map_err(RegisterError::Template)?;
     let removed = match options.clean_distance_iod {
-        Some(k) if iod.is_finite() => clean_scan(&mut work_scan, &aligned, k * iod)?,
+        Some(k) if iod.is_finite() => clean_scan(&mut work_scan, &aligned, &template_surface, k * iod)?,
         _ => 0,
     };
     if work_scan.triangle_count() == 0 {
         return Err(RegisterError::NoOverlap);
     }
-    let reoriented = orient_scan(&mut work_scan, &aligned)?;
+    let reoriented = orient_scan(&mut work_scan, &aligned, &template_surface)?;
     let scan_index = SurfaceIndex::new(&work_scan).map_err(RegisterError::Scan)?;
     timings.cleaning = t.elapsed().as_secs_f64();
     tick(progress)?;
