@@ -6,6 +6,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 
 namespace {
 
@@ -62,6 +63,57 @@ TEST(Register, CApiGivesTheSameMeshAsTheRustPath) {
     EXPECT_EQ(tv, ours.size());
     mf_mesh_destroy(tm);
     mf_registration_destroy(raw);
+}
+
+// The prior a registration starts from: a template made from the ICT mesh gets
+// the built-in prior (the same result as the built-in template), a model
+// passed in the options replaces it, and a model of another topology is refused.
+TEST(Register, PriorFollowsTheTemplateOrTheOptions) {
+    const std::string dir = std::string(MORPHFACE_SOURCE_DIR) + "/data/template/";
+    const auto builtin = morphface::Template::default_ict();
+    const auto ict_mesh = morphface::Mesh::load(dir + "ict_neutral.ply");
+    std::vector<std::uint32_t> lmv;
+    {
+        std::ifstream in(dir + "ict_neutral_landmarks.txt");
+        for (std::uint32_t v; in >> v;) lmv.push_back(v);
+    }
+    ASSERT_EQ(lmv.size(), 68u);
+    const morphface::Template from_file(ict_mesh, lmv);
+    auto scan = morphface::Mesh::load(kScan);
+    scan.repair();
+    const auto lm = morphface::load_landmarks(kLandmarks);
+    const auto a = morphface::register_scan(builtin, scan, lm).mesh().vertices();
+    const auto b = morphface::register_scan(from_file, scan, lm).mesh().vertices();
+    ASSERT_EQ(a.size(), b.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, support::max_abs_diff(a[i], b[i]));
+    EXPECT_EQ(worst, 0.0) << "the ICT mesh as a template gets the built-in prior";
+
+    mf_registration_options o;
+    ASSERT_EQ(mf_registration_options_default(&o), MF_OK);
+    o.use_prior = 0;
+    const auto plain = morphface::register_scan(builtin, scan, lm, &o).mesh().vertices();
+    double moved = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) moved = std::max(moved, support::max_abs_diff(a[i], plain[i]));
+    EXPECT_GT(moved, 0.0) << "use_prior = 0 is the plain method";
+
+    // A model of another topology (one triangle) is refused by name.
+    const morphface::Mesh t1(std::vector<morphface::Point>{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}},
+                             std::vector<morphface::Triangle>{{0, 1, 2}});
+    const morphface::Mesh t2(std::vector<morphface::Point>{{0, 0, 0}, {1.1, 0, 0}, {0, 0.9, 0}},
+                             std::vector<morphface::Triangle>{{0, 1, 2}});
+    const mf_mesh* meshes[] = {t1.get(), t2.get()};
+    const char* identities[] = {"p", "q"};
+    const char* expressions[] = {"neutral", "neutral"};
+    mf_model* tiny = nullptr;
+    ASSERT_EQ(mf_model_build(meshes, identities, expressions, 2, nullptr, &tiny), MF_OK) << mf_last_error_message();
+    o.use_prior = 1;
+    o.prior_model = tiny;
+    mf_registration* r = nullptr;
+    EXPECT_EQ(mf_register(builtin.get(), scan.get(), morphface::points_view(lm), &o, &r), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(mf_last_error_message()).find("prior_model"), std::string::npos) << mf_last_error_message();
+    EXPECT_EQ(r, nullptr);
+    mf_model_destroy(tiny);
 }
 
 extern "C" int cancel_after(void* user, double fraction) {

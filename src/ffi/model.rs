@@ -16,7 +16,7 @@ use std::ffi::{CStr, c_char};
 /// serve fits on several threads at once.
 #[allow(non_camel_case_types)]
 pub struct mf_model {
-    model: MorphableModel,
+    pub(crate) model: MorphableModel,
 }
 
 /// A model fit: coefficients, the reconstructed face, per-vertex posterior

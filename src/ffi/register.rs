@@ -1,6 +1,7 @@
 //! Templates and non-rigid registration.
 
 use super::mesh::mf_mesh;
+use super::model::mf_model;
 use super::status::{FfiError, MF_ERROR_BUFFER_TOO_SMALL, boundary, mf_status};
 use super::views::{mf_points_view, read_points};
 use super::{out_ptr, reference};
@@ -60,6 +61,12 @@ pub struct mf_registration_options {
     /// Optional progress callback and its user data.
     pub progress: mf_progress_fn,
     pub user_data: *mut c_void,
+    /// With `use_prior` non-zero: NULL starts from the template's own prior
+    /// (the built-in ICT prior for templates of the ICT topology, none for
+    /// others); a model (borrowed for the call, e.g. one built from an
+    /// earlier round of registrations) is the prior instead. It must have
+    /// the template's vertices; its frame and units may differ.
+    pub prior_model: *const mf_model,
 }
 
 /// Quality and cost of a registration. Set `struct_size`.
@@ -134,8 +141,10 @@ pub unsafe extern "C" fn mf_template_create_default(out: *mut *mut mf_template) 
 }
 
 /// A template from a mesh (copied) and its landmark vertices (`count`
-/// indices in iBUG-68 order, `UINT32_MAX` where the template has none), with
-/// no shape prior.
+/// indices in iBUG-68 order, `UINT32_MAX` where the template has none). A
+/// mesh with the ICT topology (the built-in template's vertices and
+/// triangles) gets the built-in ICT shape prior; others have none (pass a
+/// model as `prior_model` in the options to give them one).
 ///
 /// # Safety
 /// `mesh` valid; `landmark_vertices` holds `count` entries.
@@ -157,13 +166,9 @@ pub unsafe extern "C" fn mf_template_create(
         } else {
             unsafe { std::slice::from_raw_parts(landmark_vertices, count) }.to_vec()
         };
-        new_template(
-            out,
-            mf_template {
-                template: Template::new(m.clone(), l)?,
-                prior: None,
-            },
-        )
+        let template = Template::new(m.clone(), l)?;
+        let prior = ShapePrior::auto_for(&template.mesh)?;
+        new_template(out, mf_template { template, prior })
     })
 }
 
@@ -228,6 +233,7 @@ pub unsafe extern "C" fn mf_registration_options_default(options: *mut mf_regist
                 mouth_curve: d.mouth_curve as i32,
                 progress: None,
                 user_data: std::ptr::null_mut(),
+                prior_model: std::ptr::null(),
             }
         };
         Ok(())
@@ -256,6 +262,7 @@ pub unsafe extern "C" fn mf_register(
         let lm = unsafe { read_points(&scan_landmarks, "scan_landmarks") }?;
         let mut opts = RegistrationOptions::default();
         let mut use_prior = true;
+        let mut prior_model: *const mf_model = std::ptr::null();
         let mut callback: mf_progress_fn = None;
         let mut user_data = std::ptr::null_mut();
         if !options.is_null() {
@@ -286,6 +293,7 @@ pub unsafe extern "C" fn mf_register(
             opts.back_shell = o.back_shell != 0;
             opts.mouth_curve = o.mouth_curve != 0;
             use_prior = o.use_prior != 0;
+            prior_model = o.prior_model;
             callback = o.progress;
             user_data = o.user_data;
         }
@@ -294,7 +302,26 @@ pub unsafe extern "C" fn mf_register(
             Some(f) => unsafe { f(user_data, fraction) == 0 },
             None => true,
         };
-        let prior = if use_prior { t.prior.as_ref() } else { None };
+        let model_prior = if use_prior && !prior_model.is_null() {
+            let m = &unsafe { &*prior_model }.model;
+            if m.vertex_count() != t.template.mesh.vertex_count() || m.triangles != t.template.mesh.triangles {
+                return Err(FfiError::invalid(format!(
+                    "options.prior_model has {} vertices and {} triangles, the template {} and {}: a prior needs the template's topology",
+                    m.vertex_count(),
+                    m.triangles.len(),
+                    t.template.mesh.vertex_count(),
+                    t.template.mesh.triangle_count()
+                )));
+            }
+            Some(ShapePrior::from_model(m))
+        } else {
+            None
+        };
+        let prior = match (use_prior, &model_prior) {
+            (false, _) => None,
+            (true, Some(p)) => Some(p),
+            (true, None) => t.prior.as_ref(),
+        };
         let result = register_with_progress(&t.template, prior, s, &lm, &opts, &mut progress)?;
         unsafe { *out = Box::into_raw(Box::new(mf_registration { result })) };
         Ok(())

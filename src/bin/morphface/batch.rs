@@ -80,6 +80,7 @@ pub fn run(
     shard: Option<&str>,
     jobs: usize,
     method: &str,
+    prior: &str,
     progress: bool,
 ) -> Result<serde_json::Value> {
     if !matches!(method, "laplacian" | "nicp") {
@@ -148,7 +149,7 @@ pub fn run(
                             None,
                             Some(&tmp_report),
                             Some(&corr),
-                            false,
+                            prior,
                             method,
                             super::Output::Quiet,
                         )

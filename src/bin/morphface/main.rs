@@ -111,17 +111,23 @@ enum Command {
         seed: u64,
     },
     /// Writes a registration prior (mean, identity modes, expression shapes;
-    /// 16-bit) from the ICT model archive, as the one shipped in
-    /// data/template/ict_prior.npz.
+    /// 16-bit) from the ICT model archive. The built-in prior is
+    /// data/template/ict_prior_{identity,expression}.npz, made by the example.
     ///
-    /// Example: morphface make-prior --model ict_face_only.npz --identity-modes 30 --out ict_prior.npz
+    /// Example: morphface make-prior --model ict_face_only.npz --identity-modes 100 --min-step 1e-4 --out ict_prior_identity.npz --expression-out ict_prior_expression.npz
     MakePrior {
         #[arg(long)]
         model: PathBuf,
-        #[arg(long, default_value_t = 30)]
+        #[arg(long, default_value_t = 100)]
         identity_modes: usize,
         #[arg(long)]
         out: PathBuf,
+        /// Write the expression shapes to this second archive instead of --out.
+        #[arg(long)]
+        expression_out: Option<PathBuf>,
+        /// Finest quantisation step of the identity modes, in the model's units (0: full 16-bit resolution).
+        #[arg(long, default_value_t = 0.0)]
+        min_step: f32,
     },
     /// Registers the face template onto a scan (the paper's method): the
     /// template is brought into dense correspondence with the scan and
@@ -150,9 +156,13 @@ enum Command {
         /// Also write the indices of the corresponded vertices (v_corresp), one per line.
         #[arg(long)]
         corresponded: Option<PathBuf>,
-        /// Do not use the shape prior (plain template start).
-        #[arg(long)]
-        no_prior: bool,
+        /// Shape prior the fit starts from: `auto` (the built-in ICT prior
+        /// when the template has the ICT topology, else none), `none` (the
+        /// plain method: the landmark-aligned template), or a file: a prior
+        /// from make-prior, a model from build-model (.npz) or a BFM 2017 /
+        /// statismo .h5, on the template's topology.
+        #[arg(long, default_value = "auto")]
+        prior: String,
         /// laplacian (the paper's, default) or nicp (Amberg's optimal-step NICP).
         #[arg(long, default_value = "laplacian")]
         method: String,
@@ -207,6 +217,10 @@ enum Command {
         /// laplacian (default) or nicp.
         #[arg(long, default_value = "laplacian")]
         method: String,
+        /// Shape prior, as for `register --prior` (a model built from an
+        /// earlier round's registrations bootstraps the next round).
+        #[arg(long, default_value = "auto")]
+        prior: String,
         /// No progress bar (logs only).
         #[arg(long)]
         no_progress: bool,
@@ -560,7 +574,7 @@ fn main() -> ExitCode {
             template_landmarks,
             report,
             corresponded,
-            no_prior,
+            prior,
             method,
         } => register(
             &scan,
@@ -570,7 +584,7 @@ fn main() -> ExitCode {
             template_landmarks.as_deref(),
             report.as_deref(),
             corresponded.as_deref(),
-            no_prior,
+            &prior,
             &method,
             if json { Output::Json } else { Output::Normal },
         ),
@@ -578,11 +592,19 @@ fn main() -> ExitCode {
             model,
             identity_modes,
             out,
+            expression_out,
+            min_step,
         } => emit(
             json,
             morphface::model::ict::IctModel::load(&model)
-                .and_then(|m| morphface::model::prior::ShapePrior::from_ict(&m, identity_modes).save(&out))
-                .map(|()| serde_json::json!({"out": out, "identity_modes": identity_modes}))
+                .and_then(|m| {
+                    morphface::model::prior::ShapePrior::from_ict(&m, identity_modes).save_parts(
+                        &out,
+                        expression_out.as_deref(),
+                        min_step,
+                    )
+                })
+                .map(|()| serde_json::json!({"out": out, "expression_out": expression_out, "identity_modes": identity_modes}))
                 .map_err(|e| e.to_string()),
         ),
         Command::Synth {
@@ -625,10 +647,11 @@ fn main() -> ExitCode {
             shard,
             jobs,
             method,
+            prior,
             no_progress,
         } => emit(
             json,
-            batch::run(&manifest, &out, shard.as_deref(), jobs, &method, !no_progress),
+            batch::run(&manifest, &out, shard.as_deref(), jobs, &method, &prior, !no_progress),
         ),
         Command::Compare {
             mesh,
@@ -688,7 +711,7 @@ fn main() -> ExitCode {
             None,
             report.as_deref(),
             None,
-            false,
+            "auto",
             "laplacian",
             if json { Output::Json } else { Output::Normal },
         ),
@@ -1239,7 +1262,7 @@ fn synth(
         v => return Err(format!("--views must be 1 or 2, got {v}")),
     };
     let model = IctModel::load(model_path).map_err(|e| e.to_string())?;
-    let identity = morphface::synth::seeded_identity(seed, model.identity.len(), [1.2, 0.5]);
+    let identity = morphface::synth::seeded_identity(seed, model.identity.len());
     let spec = ScanSpec {
         identity,
         expression,
@@ -1290,6 +1313,29 @@ fn synth(
     }))
 }
 
+/// The shape prior `--prior` names for `template` (see `register --help`).
+fn load_prior(
+    which: &str,
+    template: &morphface::register::Template,
+) -> Result<Option<morphface::model::prior::ShapePrior>> {
+    use morphface::model::prior::ShapePrior;
+    match which {
+        "none" => Ok(None),
+        "auto" => ShapePrior::auto_for(&template.mesh).map_err(|e| e.to_string()),
+        path => {
+            let prior = ShapePrior::load_any(path).map_err(|e| format!("prior {path}: {e}"))?;
+            if prior.mean.len() != template.mesh.vertex_count() {
+                return Err(format!(
+                    "prior {path}: {} vertices, the template has {} (a prior must have the template's topology)",
+                    prior.mean.len(),
+                    template.mesh.vertex_count()
+                ));
+            }
+            Ok(Some(prior))
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn register(
     scan_path: &Path,
@@ -1299,28 +1345,21 @@ fn register(
     template_landmarks: Option<&Path>,
     report: Option<&Path>,
     corresponded: Option<&Path>,
-    no_prior: bool,
+    prior: &str,
     method: &str,
     output: Output,
 ) -> Result<()> {
-    use morphface::model::prior::ShapePrior;
     use morphface::register::{Method, RegistrationOptions, Template, register_with_prior};
     let method = match method {
         "laplacian" => Method::Laplacian,
         "nicp" => Method::Nicp,
         m => return Err(format!("unknown method '{m}' (laplacian, nicp)")),
     };
-    let (template, prior) = match (template, template_landmarks) {
-        (Some(m), Some(l)) => (Template::from_files(m, l).map_err(|e| format!("template: {e}"))?, None),
-        _ => {
-            let prior = if no_prior {
-                None
-            } else {
-                Some(ShapePrior::default_ict().map_err(|e| e.to_string())?)
-            };
-            (Template::default_ict().map_err(|e| e.to_string())?, prior)
-        }
+    let template = match (template, template_landmarks) {
+        (Some(m), Some(l)) => Template::from_files(m, l).map_err(|e| format!("template: {e}"))?,
+        _ => Template::default_ict().map_err(|e| e.to_string())?,
     };
+    let prior = load_prior(prior, &template)?;
     let mut scan = load(scan_path)?;
     let repair = morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
     let points = read_scan_landmarks(scan_landmarks, template.landmarks.len())?;
