@@ -176,7 +176,7 @@ fn write_fuzz_seeds() {
         ],
     )
     .unwrap();
-    ShapePrior::from_ict(&tiny, 3).save(dir.join("prior.npz")).unwrap();
+    ShapePrior::from_ict(&tiny, 3).save(dir.join("prior.npz"), 0.0).unwrap();
     let faces: Vec<TrainingFace> = ["a", "b", "c"]
         .iter()
         .flat_map(|id| {

@@ -5,11 +5,14 @@
 //! and a similarity update). Registration starts from the fitted instance,
 //! so the non-rigid stage only has to recover what the prior cannot.
 //!
-//! The default prior, compiled into the library, is the ICT model truncated
-//! to its first 30 identity modes with all 53 expressions, stored as 16-bit
-//! integers per mode (`data/template/ict_prior.npz`, 2.8 MB; quantisation
-//! error below 6e-5 of each mode's largest offset).
+//! The default prior, compiled into the library, is the whole ICT model: its
+//! 100 identity modes and 53 expressions, stored as 16-bit integers per mode
+//! (`data/template/ict_prior_{identity,expression}.npz`, 3.8 and 1.3 MB; see
+//! `data/template/README.md` for the quantisation). The fit adds smooth
+//! personal detail along the normals ([`PriorFitOptions::detail_modes`]),
+//! which no linear face model spans.
 
+use super::MorphableModel;
 use super::ict::IctModel;
 use crate::io::IoError;
 use crate::io::npz::{NpyData, read_array_from, write_npz};
@@ -21,19 +24,35 @@ use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, S
 use nalgebra::{DMatrix, DVector, Point3};
 use std::path::Path;
 
+/// How the expression modes of a prior are weighted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum ExpressionKind {
+    /// Blendshapes (the ICT model's): weights in [0, 1], each with the prior
+    /// standard deviation [`PriorFitOptions::expression_sigma`].
+    Blendshapes,
+    /// PCA components scaled by their standard deviations (a model built by
+    /// this library, BFM): coefficients N(0, 1), unbounded.
+    Gaussian,
+}
+
 /// Mean shape and modes; every mode has one offset per vertex coordinate.
+/// Identity coefficients are N(0, 1); expression weights as `expression_kind` says.
 #[derive(Clone, Debug)]
 pub struct ShapePrior {
     pub mean: Vec<Point3<f64>>,
     pub identity: Vec<Vec<f32>>,
     pub expressions: Vec<Vec<f32>>,
+    pub expression_kind: ExpressionKind,
 }
 
-fn quantise(modes: &[Vec<f32>]) -> (Vec<i16>, Vec<f32>) {
+/// 16-bit integers per mode with one scale each: the mode's largest offset
+/// over 32767, or `min_step` (in the prior's units) when that is coarser,
+/// which keeps small modes as small integers that compress well.
+fn quantise(modes: &[Vec<f32>], min_step: f32) -> (Vec<i16>, Vec<f32>) {
     let mut data = Vec::new();
     let mut scales = Vec::new();
     for m in modes {
-        let scale = m.iter().fold(0.0f32, |a, x| a.max(x.abs())) / 32767.0;
+        let scale = (m.iter().fold(0.0f32, |a, x| a.max(x.abs())) / 32767.0).max(min_step);
         let s = if scale > 0.0 { scale } else { 1.0 };
         data.extend(m.iter().map(|x| (x / s).round() as i16));
         scales.push(s);
@@ -49,15 +68,91 @@ impl ShapePrior {
             mean: model.neutral.positions.clone(),
             identity: model.identity.iter().take(identity_modes).cloned().collect(),
             expressions: model.expressions.clone(),
+            expression_kind: ExpressionKind::Blendshapes,
         }
+    }
+
+    /// A two-PCA morphable model as a prior: the mean face (identity mean
+    /// plus mean expression offset), each component scaled by its standard
+    /// deviation, expression coefficients Gaussian. A model built from
+    /// registered scans becomes the prior of the next round of registration.
+    pub fn from_model(model: &MorphableModel) -> ShapePrior {
+        let d = model.identity.dimension();
+        let mean: Vec<f64> = (0..d)
+            .map(|i| model.identity.mean[i] + model.expression.mean.get(i).copied().unwrap_or(0.0))
+            .collect();
+        let modes = |s: &super::Subspace| -> Vec<Vec<f32>> {
+            s.standard_deviations()
+                .iter()
+                .enumerate()
+                .map(|(j, sd)| s.direction(j).iter().map(|x| (x * sd) as f32).collect())
+                .collect()
+        };
+        ShapePrior {
+            mean: mean.chunks_exact(3).map(|c| Point3::new(c[0], c[1], c[2])).collect(),
+            identity: modes(&model.identity),
+            expressions: modes(&model.expression),
+            expression_kind: ExpressionKind::Gaussian,
+        }
+    }
+
+    /// Any prior or model file the library reads: a prior written by
+    /// [`ShapePrior::save`], a native model `.npz` ([`MorphableModel::load`]),
+    /// or (with the `hdf5` feature) a BFM 2017 / statismo `.h5`.
+    pub fn load_any(path: impl AsRef<Path>) -> Result<ShapePrior, super::ModelError> {
+        let path = path.as_ref();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
+        if ext == "h5" || ext == "hdf5" {
+            #[cfg(feature = "hdf5")]
+            return Ok(Self::from_model(&super::hdf5::import_bfm2017(path)?));
+            #[cfg(not(feature = "hdf5"))]
+            return Err(super::ModelError::Invalid(format!(
+                "{}: BFM 2017 / HDF5 files need morphface built with the hdf5 feature",
+                path.display()
+            )));
+        }
+        if crate::io::npz::read_array(path, "identity_scale").is_ok() {
+            return Ok(Self::load(path)?);
+        }
+        Ok(Self::from_model(&MorphableModel::load(path)?))
     }
 
     /// The prior compiled into the library (see the module documentation).
     pub fn default_ict() -> Result<ShapePrior, IoError> {
-        const DATA: &[u8] = include_bytes!("../../data/template/ict_prior.npz");
-        Self::read(|name| read_array_from(std::io::Cursor::new(DATA), name))
+        // Two archives, each under the project's 4 MiB per data file: the
+        // mean and identity modes, and the expression shapes.
+        const IDENTITY: &[u8] = include_bytes!("../../data/template/ict_prior_identity.npz");
+        const EXPRESSION: &[u8] = include_bytes!("../../data/template/ict_prior_expression.npz");
+        Self::read(|name| {
+            let archive = if name.starts_with("expression") {
+                EXPRESSION
+            } else {
+                IDENTITY
+            };
+            read_array_from(std::io::Cursor::new(archive), name)
+        })
     }
 
+    /// The built-in prior when `template` has the ICT topology (the built-in
+    /// template's vertex count and triangles), else `None`: what
+    /// registration's `auto` prior means.
+    pub fn auto_for(template: &TriMesh) -> Result<Option<ShapePrior>, IoError> {
+        let ict = crate::register::Template::default_ict().map_err(|e| match e {
+            crate::register::TemplateError::Io(e) => e,
+            other => IoError::malformed("PLY", "built-in template", other.to_string()),
+        })?;
+        if template.vertex_count() == ict.mesh.vertex_count() && template.triangles == ict.mesh.triangles {
+            Ok(Some(Self::default_ict()?))
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// Reads a prior written by [`ShapePrior::save`].
     pub fn load(path: impl AsRef<Path>) -> Result<ShapePrior, IoError> {
         let path = path.as_ref();
         Self::read(|name| crate::io::npz::read_array(path, name))
@@ -93,33 +188,53 @@ impl ShapePrior {
                 .collect(),
             identity: modes("identity")?,
             expressions: modes("expression")?,
+            expression_kind: match get("expression_gaussian") {
+                Ok(a) if a.data.first().is_some_and(|&x| x != 0.0) => ExpressionKind::Gaussian,
+                _ => ExpressionKind::Blendshapes,
+            },
         })
     }
 
-    /// Writes the prior as `.npz` (mean as f32, modes as i16 with per-mode scales).
-    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), IoError> {
+    /// Writes the prior as one `.npz` (mean as f32, modes as i16 with
+    /// per-mode scales, identity steps no finer than `min_step` in the
+    /// prior's units; 0 keeps each mode's full 16-bit resolution).
+    pub fn save(&self, path: impl AsRef<Path>, min_step: f32) -> Result<(), IoError> {
+        self.save_parts(path.as_ref(), None, min_step)
+    }
+
+    /// Like [`ShapePrior::save`], with the expression arrays in a second
+    /// archive when `expression_path` is given (the built-in prior ships so).
+    pub fn save_parts(&self, path: &Path, expression_path: Option<&Path>, min_step: f32) -> Result<(), IoError> {
         let n = self.mean.len() as u64;
         let mean: Vec<f32> = self
             .mean
             .iter()
             .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
             .collect();
-        let (id, id_s) = quantise(&self.identity);
-        let (ex, ex_s) = quantise(&self.expressions);
-        write_npz(
-            path.as_ref(),
-            &[
-                ("mean", vec![n, 3], NpyData::F32(&mean)),
-                ("identity", vec![self.identity.len() as u64, n, 3], NpyData::I16(&id)),
-                ("identity_scale", vec![id_s.len() as u64], NpyData::F32(&id_s)),
-                (
-                    "expression",
-                    vec![self.expressions.len() as u64, n, 3],
-                    NpyData::I16(&ex),
-                ),
-                ("expression_scale", vec![ex_s.len() as u64], NpyData::F32(&ex_s)),
-            ],
-        )
+        let (id, id_s) = quantise(&self.identity, min_step);
+        let (ex, ex_s) = quantise(&self.expressions, 0.0);
+        let gaussian = [f32::from(u8::from(self.expression_kind == ExpressionKind::Gaussian))];
+        let identity = [
+            ("mean", vec![n, 3], NpyData::F32(&mean)),
+            ("identity", vec![self.identity.len() as u64, n, 3], NpyData::I16(&id)),
+            ("identity_scale", vec![id_s.len() as u64], NpyData::F32(&id_s)),
+        ];
+        let expression = [
+            (
+                "expression",
+                vec![self.expressions.len() as u64, n, 3],
+                NpyData::I16(&ex),
+            ),
+            ("expression_scale", vec![ex_s.len() as u64], NpyData::F32(&ex_s)),
+            ("expression_gaussian", vec![1], NpyData::F32(&gaussian)),
+        ];
+        match expression_path {
+            Some(e) => {
+                write_npz(e, &expression)?;
+                write_npz(path, &identity)
+            }
+            None => write_npz(path, &identity.into_iter().chain(expression).collect::<Vec<_>>()),
+        }
     }
 
     /// `mean + Σ identity_k a_k + Σ expression_j b_j`.
@@ -146,8 +261,8 @@ pub struct PriorFitOptions {
     /// Use every `stride`-th vertex (plus the landmark vertices) in the solve.
     pub stride: usize,
     /// Expected residual per coordinate, as a fraction of the template's IOD:
-    /// the balance between data and prior (0.05, about 3 mm: 0.1 and 0.03
-    /// both fitted the simulated suite worse).
+    /// the balance between data and prior (about 2 mm; the sample's
+    /// residuals are correlated, so it is larger than the scan noise).
     pub noise_iod: f64,
     /// Prior standard deviation of the expression weights.
     pub expression_sigma: f64,
@@ -165,6 +280,15 @@ pub struct PriorFitOptions {
     /// The first this many iterations use every third sampled vertex only
     /// (far from the answer, a sparser sample moves the fit just as well).
     pub coarse_iterations: usize,
+    /// Personal detail outside the prior's span: this many smooth bumps
+    /// along the mean face's normals, fitted with the modes.
+    pub detail_modes: usize,
+    /// Radius of each bump (Gaussian σ), as a fraction of the IOD.
+    pub detail_width_iod: f64,
+    /// Prior standard deviation of each bump's height, as a fraction of the IOD (0: no detail).
+    pub detail_sd_iod: f64,
+    /// Rounds of neighbour averaging of the normals the bumps move along.
+    pub detail_normal_smoothing: usize,
 }
 
 impl Default for PriorFitOptions {
@@ -172,13 +296,17 @@ impl Default for PriorFitOptions {
         PriorFitOptions {
             iterations: 30,
             stride: 4,
-            noise_iod: 0.05,
+            noise_iod: 0.03,
             expression_sigma: 0.5,
             landmark_weight: [10.0, 1.0],
             distance_limit: [10.0, 3.0],
             robust_scale: 1.0,
             size_sigma: 0.05,
             coarse_iterations: 10,
+            detail_modes: 100,
+            detail_width_iod: 0.32,
+            detail_sd_iod: 0.008,
+            detail_normal_smoothing: 10,
         }
     }
 }
@@ -227,7 +355,33 @@ pub fn fit_prior(
     // with the others, δ takes what the size modes cannot (a scale update by
     // Umeyama on closest points would be biased by their sliding).
     let with_size = options.size_sigma > 0.0;
-    let k = kid + kex + usize::from(with_size);
+    let size_col = kid + kex;
+    let iod_template = crate::model::ict::inter_ocular_distance(
+        &landmarks
+            .iter()
+            .map(|&v| {
+                if v == u32::MAX {
+                    Point3::origin()
+                } else {
+                    prior.mean[v as usize]
+                }
+            })
+            .collect::<Vec<_>>(),
+    );
+    let iod_template = if iod_template.is_finite() && iod_template > 0.0 {
+        iod_template
+    } else {
+        1.0
+    };
+    // Personal detail outside the prior's span (every real face has some):
+    // smooth bumps along the mean face's normals, Gaussian radial basis
+    // functions at `detail_modes` centres spread over the mean face. Fitted
+    // with the modes, they take the part of the surface the modes cannot
+    // explain, which the modes would otherwise absorb by sliding the face
+    // tangentially (the largest error of a prior fit to off-model faces).
+    let detail = DetailBasis::new(prior, triangles, options, iod_template);
+    let det0 = size_col + usize::from(with_size);
+    let k = det0 + detail.count();
     let centroid = Point3::from(prior.mean.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / n.max(1) as f64);
     let lm_pairs: Vec<(usize, Point3<f64>)> = landmarks
         .iter()
@@ -252,14 +406,42 @@ pub fn fit_prior(
             }
         }
         if with_size {
-            let col = crate::linalg::column_mut(b.as_mut(), k - 1);
+            let col = crate::linalg::column_mut(b.as_mut(), size_col);
             for (r, &v) in sample.iter().enumerate() {
                 for c in 0..3 {
                     col[3 * r + c] = prior.mean[v][c] - centroid[c];
                 }
             }
         }
-        (sample, slot, b)
+        for j in 0..detail.count() {
+            let col = crate::linalg::column_mut(b.as_mut(), det0 + j);
+            for (r, &v) in sample.iter().enumerate() {
+                let (phi, n) = (detail.value(v, j), detail.normals[v]);
+                for c in 0..3 {
+                    col[3 * r + c] = phi * n[c];
+                }
+            }
+        }
+        // Fixed parts of the normal equations: BᵀB (the weak point-to-point
+        // pull acts on every sample vertex) and Σ B_lᵀ B_l over the landmark rows.
+        let btb = crate::linalg::gram_product(b.as_ref(), b.as_ref());
+        let mut lm_rows = faer::Mat::<f64>::zeros(3 * lm_pairs.len(), k);
+        for (i, (v, _)) in lm_pairs.iter().enumerate() {
+            let r = slot[v];
+            for j in 0..k {
+                for c in 0..3 {
+                    lm_rows[(3 * i + c, j)] = b[(3 * r + c, j)];
+                }
+            }
+        }
+        let lm_gram = crate::linalg::gram_product(lm_rows.as_ref(), lm_rows.as_ref());
+        Level {
+            sample,
+            slot,
+            b,
+            btb,
+            lm_gram,
+        }
     };
     // Early iterations, far from the answer, on a sparser sample.
     let coarse_iterations = options.coarse_iterations.min(options.iterations);
@@ -269,44 +451,25 @@ pub fn fit_prior(
     let instance = |x: &DVector<f64>| -> Vec<Point3<f64>> {
         let mut inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..kid + kex]);
         if with_size {
-            let d = x[k - 1];
+            let d = x[size_col];
             for (p, m) in inst.iter_mut().zip(&prior.mean) {
                 *p += (m - centroid) * d;
             }
         }
+        detail.add_to(&x.as_slice()[det0..], &mut inst);
         inst
     };
-    let iod_template = crate::model::ict::inter_ocular_distance(
-        &landmarks
-            .iter()
-            .map(|&v| {
-                if v == u32::MAX {
-                    Point3::origin()
-                } else {
-                    prior.mean[v as usize]
-                }
-            })
-            .collect::<Vec<_>>(),
-    );
-    let sigma = options.noise_iod
-        * if iod_template.is_finite() && iod_template > 0.0 {
-            iod_template
-        } else {
-            1.0
-        };
+    let sigma = options.noise_iod * iod_template;
     let mut x = DVector::<f64>::zeros(k);
     let mut t = *initial;
     let mut mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
     let rules = CorrespondenceRules::default();
     let mut previous: Option<Vec<correspondence::Correspondence>> = None;
-    let mut wb = faer::Mat::<f64>::zeros(0, 0);
     for iter in 0..options.iterations {
-        let (sample, slot, b) = if iter < coarse_iterations { &coarse } else { &fine };
+        let level = if iter < coarse_iterations { &coarse } else { &fine };
+        let (sample, slot, b) = (&level.sample, &level.slot, &level.b);
         if iter == coarse_iterations {
             previous = None;
-        }
-        if wb.nrows() != b.nrows() {
-            wb = faer::Mat::<f64>::zeros(b.nrows(), k);
         }
         let s = if options.iterations > 1 {
             iter as f64 / (options.iterations - 1) as f64
@@ -328,44 +491,41 @@ pub fn fit_prior(
         });
         let (corr, _) =
             correspondence::find_hinted(&q, &qn, &Target::Surface(scan), &r, edge, None, previous.as_deref());
-        // Each accepted closest point contributes the residual along the scan
+        // Each accepted closest point contributes its residual along the scan
         // normal (tangential sliding costs nothing, which removes the bias of
-        // point-to-point closest points) plus a weak point-to-point pull, and
-        // each landmark a point-to-point term: per sample vertex r a 3×3
-        // weight W_r and a target g_r (in the prior's frame). The normal
-        // equations are Σ B_rᵀ W_r B_r and Σ B_rᵀ W_r (g_r − mean_r): W B is
-        // formed block by block, then one matrix product gives Bᵀ W B.
+        // point-to-point closest points); every sample vertex a weak
+        // point-to-point pull (weight POINT_WEIGHT) towards its closest point,
+        // shortened by the robust weight, or towards where it is when it has
+        // none (a proximal term: no force at a fixed point); each landmark a
+        // point-to-point term. The normal equations are PᵀP + POINT_WEIGHT BᵀB
+        // + γ Σ B_lᵀ B_l, with P the rows √w nᵀ B_r of the accepted
+        // points: only PᵀP changes from one iteration to the next.
+        const POINT_WEIGHT: f64 = 0.1;
         let inv = t.inverse();
-        let mut w_blocks = vec![nalgebra::Matrix3::<f64>::zeros(); sample.len()];
+        let mut p = faer::Mat::<f64>::zeros(sample.len(), k);
         let mut w_res = vec![nalgebra::Vector3::<f64>::zeros(); sample.len()];
         for (row, c) in corr.iter().enumerate() {
+            let v = sample[row];
+            let here = inst[v] - prior.mean[v];
             if c.status != Status::Accepted {
+                w_res[row] += here * POINT_WEIGHT;
                 continue;
             }
-            let v = sample[row];
             let n = inv.apply_vector(&c.normal);
-            let w = c.weight * (n * n.transpose() + nalgebra::Matrix3::identity() * 0.1);
-            w_res[row] += w * (inv.apply(&c.target) - prior.mean[v]);
-            w_blocks[row] += w;
-        }
-        for (v, q) in &lm_pairs {
-            let r = slot[v];
-            w_blocks[r] += nalgebra::Matrix3::identity() * lm_weight;
-            w_res[r] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
-        }
-        for j in 0..k {
-            let (src, dst) = (
-                crate::linalg::column(b.as_ref(), j),
-                crate::linalg::column_mut(wb.as_mut(), j),
-            );
-            for (r, w) in w_blocks.iter().enumerate() {
-                let x = nalgebra::Vector3::new(src[3 * r], src[3 * r + 1], src[3 * r + 2]);
-                let y = w * x;
-                dst[3 * r..3 * r + 3].copy_from_slice(y.as_slice());
+            let to_target = inv.apply(&c.target) - prior.mean[v];
+            w_res[row] += n * (c.weight * n.dot(&to_target)) + (here + (to_target - here) * c.weight) * POINT_WEIGHT;
+            let sw = c.weight.sqrt();
+            for j in 0..k {
+                p[(row, j)] = sw * (n.x * b[(3 * row, j)] + n.y * b[(3 * row + 1, j)] + n.z * b[(3 * row + 2, j)]);
             }
         }
-        let gram = crate::linalg::gram_product(b.as_ref(), wb.as_ref());
-        let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| gram[(i, j)]);
+        for (v, q) in &lm_pairs {
+            w_res[slot[v]] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
+        }
+        let gram = crate::linalg::gram_product(p.as_ref(), p.as_ref());
+        let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| {
+            gram[(i, j)] + POINT_WEIGHT * level.btb[(i, j)] + lm_weight * level.lm_gram[(i, j)]
+        });
         let rhs = DVector::<f64>::from_fn(k, |j, _| {
             let col = crate::linalg::column(b.as_ref(), j);
             w_res
@@ -378,13 +538,19 @@ pub fn fit_prior(
             let prior_sd = if j < kid {
                 1.0
             } else if j < kid + kex {
-                options.expression_sigma
-            } else {
+                match prior.expression_kind {
+                    ExpressionKind::Blendshapes => options.expression_sigma,
+                    ExpressionKind::Gaussian => 1.0,
+                }
+            } else if j < det0 {
                 options.size_sigma
+            } else {
+                detail.sd
             };
             normal[(j, j)] += sigma * sigma / (prior_sd * prior_sd);
         }
-        let bounded: Vec<bool> = (0..k).map(|j| j >= kid && j < kid + kex).collect();
+        let blendshapes = prior.expression_kind == ExpressionKind::Blendshapes;
+        let bounded: Vec<bool> = (0..k).map(|j| blendshapes && j >= kid && j < kid + kex).collect();
         if let Some(sol) = box_constrained_solve(&normal, &rhs, &bounded) {
             x = sol;
         }
@@ -421,9 +587,103 @@ pub fn fit_prior(
     PriorFit {
         identity: x.as_slice()[..kid].to_vec(),
         expression: x.as_slice()[kid..kid + kex].to_vec(),
-        size_change: if with_size { x[k - 1] } else { 0.0 },
+        size_change: if with_size { x[size_col] } else { 0.0 },
         similarity: t,
         positions: inst.iter().map(|p| t.apply(p)).collect(),
+    }
+}
+
+/// One sampling of the prior's vertices and the fixed parts of its normal equations.
+struct Level {
+    sample: Vec<usize>,
+    slot: std::collections::HashMap<usize, usize>,
+    /// The modes at the sample, `3|S| × k`.
+    b: faer::Mat<f64>,
+    btb: faer::Mat<f64>,
+    lm_gram: faer::Mat<f64>,
+}
+
+/// Smooth normal displacements of the prior's mean face: `value(v, j)` is
+/// the Gaussian of radius `width` around centre `j` at vertex `v`, moving
+/// it along `normals[v]`; each coefficient has the prior standard deviation `sd`.
+struct DetailBasis {
+    /// Row-major `n × count` values (zero columns when there are no centres).
+    values: Vec<f64>,
+    count: usize,
+    normals: Vec<nalgebra::Vector3<f64>>,
+    sd: f64,
+}
+
+impl DetailBasis {
+    fn new(prior: &ShapePrior, triangles: &[[u32; 3]], options: &PriorFitOptions, iod: f64) -> DetailBasis {
+        let n = prior.mean.len();
+        let count = if options.detail_sd_iod > 0.0 {
+            options.detail_modes.min(n)
+        } else {
+            0
+        };
+        // Along smoothed normals: where the surface creases (eyelids,
+        // nostrils, lips) neighbouring normals differ, and bumps along them
+        // would fold small triangles over.
+        let mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
+        let mut normals = vertex_normals(&mesh, NormalWeighting::Angle);
+        let edges = crate::mesh::topology::Edges::new(&mesh);
+        for _ in 0..options.detail_normal_smoothing {
+            let mut sum = normals.clone();
+            for &[a, b] in &edges.edges {
+                let (a, b) = (a as usize, b as usize);
+                sum[a] += normals[b];
+                sum[b] += normals[a];
+            }
+            for (n, s) in normals.iter_mut().zip(&sum) {
+                *n = s.try_normalize(0.0).unwrap_or(*n);
+            }
+        }
+        // Centres by farthest-point sampling from vertex 0: even cover, deterministic.
+        let mut centres = Vec::with_capacity(count);
+        let mut nearest = vec![f64::INFINITY; n];
+        let mut next = 0;
+        for _ in 0..count {
+            centres.push(prior.mean[next]);
+            let c = prior.mean[next];
+            for (d, p) in nearest.iter_mut().zip(&prior.mean) {
+                *d = d.min((p - c).norm_squared());
+            }
+            next = (0..n).max_by(|&a, &b| nearest[a].total_cmp(&nearest[b])).unwrap_or(0);
+        }
+        let two_w2 = 2.0 * (options.detail_width_iod * iod).powi(2);
+        let mut values = vec![0.0; n * count];
+        for (v, p) in prior.mean.iter().enumerate() {
+            for (j, c) in centres.iter().enumerate() {
+                values[v * count + j] = (-(p - c).norm_squared() / two_w2).exp();
+            }
+        }
+        DetailBasis {
+            values,
+            count,
+            normals,
+            sd: options.detail_sd_iod * iod,
+        }
+    }
+
+    fn count(&self) -> usize {
+        self.count
+    }
+
+    fn value(&self, v: usize, j: usize) -> f64 {
+        self.values[v * self.count + j]
+    }
+
+    /// Adds the displacement of coefficients `d` to `points`.
+    fn add_to(&self, d: &[f64], points: &mut [Point3<f64>]) {
+        if self.count == 0 {
+            return;
+        }
+        for (v, p) in points.iter_mut().enumerate() {
+            let row = &self.values[v * self.count..(v + 1) * self.count];
+            let a: f64 = row.iter().zip(d).map(|(phi, x)| phi * x).sum();
+            *p += self.normals[v] * a;
+        }
     }
 }
 

@@ -67,11 +67,13 @@ pub struct RegistrationOptions {
     /// points and three solves.
     pub iterations_per_stage: usize,
     /// Landmark weight γ at the first and the last stage (geometric in
-    /// between). Light by default: the prior fit has already placed the face
-    /// by its landmarks, and annotations carry millimetres of noise that drag
-    /// vertices sideways (simulated suite: 1.08 mm with [10, 1], 1.02 with
-    /// [1, 0.1]). Without a prior, raise it.
+    /// between), after a prior fit. Light: the prior fit has already placed
+    /// the face by its landmarks, and annotations carry millimetres of noise
+    /// that drag vertices sideways.
     pub landmark_weight: [f64; 2],
+    /// The same without a prior (the plain method), where the landmarks are
+    /// all that holds the face's parts in place along the surface.
+    pub landmark_weight_without_prior: [f64; 2],
     /// Weight β tying the auxiliary normals to the previous iterate's.
     pub normal_weight: f64,
     /// Correspondence rules; the distance limit shrinks from `distance_limit[0]`
@@ -101,6 +103,7 @@ impl Default for RegistrationOptions {
             stiffness: vec![300.0, 100.0, 30.0, 10.0, 3.0],
             iterations_per_stage: 2,
             landmark_weight: [1.0, 0.1],
+            landmark_weight_without_prior: [10.0, 1.0],
             normal_weight: 1.0,
             rules: CorrespondenceRules::default(),
             distance_limit: [10.0, 4.0],
@@ -131,6 +134,14 @@ impl RegistrationOptions {
         let scalars = [
             ("landmark_weight[0]", self.landmark_weight[0]),
             ("landmark_weight[1]", self.landmark_weight[1]),
+            (
+                "landmark_weight_without_prior[0]",
+                self.landmark_weight_without_prior[0],
+            ),
+            (
+                "landmark_weight_without_prior[1]",
+                self.landmark_weight_without_prior[1],
+            ),
             ("normal_weight", self.normal_weight),
             ("distance_limit[0]", self.distance_limit[0]),
             ("distance_limit[1]", self.distance_limit[1]),
@@ -229,8 +240,10 @@ pub struct Metrics {
     pub point_to_surface_median: f64,
     pub point_to_surface_percent_iod: f64,
     pub corresponded: usize,
-    /// Triangles whose normal turned by more than 90° from the start shape's
-    /// (the prior instance, or the aligned template): fold-overs.
+    /// Triangles whose normal turned by more than 90° from the aligned
+    /// template's (the rest shape the user gave): fold-overs made by the
+    /// prior fit or the non-rigid stages. Triangles of zero area in the
+    /// result (no normal) count too.
     pub flipped_triangles: usize,
 }
 
@@ -405,6 +418,16 @@ fn orient_scan(scan: &mut TriMesh, template: &TriMesh, surface: &SurfaceIndex) -
     Ok(flipped)
 }
 
+/// The similarity taking the prior's frame onto the template's (identity
+/// when the prior's mean is the template mesh, as for the built-in pair).
+fn prior_frame(prior: &ShapePrior, template: &[Point3<f64>]) -> Result<Similarity, RegisterError> {
+    if prior.mean.as_slice() == template {
+        return Ok(Similarity::identity());
+    }
+    crate::rigid::umeyama(&prior.mean, template, None, true)
+        .map_err(|e| RegisterError::Invalid(format!("the prior's mean face cannot be aligned to the template: {e}")))
+}
+
 /// Registers `template` onto `scan` given the scan's landmarks in the
 /// template's landmark order (NaN for missing ones; at least 3 present,
 /// not collinear), without a shape prior.
@@ -471,6 +494,7 @@ pub fn register_with_progress(
     // The start shape: the aligned template, or the fitted prior instance below.
     // The back-of-head shell and the neck plane hold to it; fold-overs are counted against it.
     let start = aligned.positions.clone();
+    let rest_positions = start.clone();
     let edge = mean_edge_length(&aligned, &Edges::new(&aligned));
     let lm_aligned = template.landmark_points(&aligned.positions);
     let iod = {
@@ -510,6 +534,10 @@ pub fn register_with_progress(
                 aligned.vertex_count()
             )));
         }
+        // The prior may live in another frame and unit than the template (a
+        // model built from registered scans in mm): same topology, so all
+        // vertices give the similarity between them.
+        let prior_to_scan = alignment.then_after(&prior_frame(prior, &template.mesh.positions)?);
         let target = FitTarget {
             scan: &scan_index,
             landmarks: scan_landmarks,
@@ -520,7 +548,7 @@ pub fn register_with_progress(
             &aligned.triangles,
             &template.landmarks,
             &target,
-            &alignment,
+            &prior_to_scan,
             &PriorFitOptions::default(),
         );
         aligned.positions.clone_from(&fit.positions);
@@ -588,7 +616,12 @@ pub fn register_with_progress(
         } else {
             1.0
         };
-        let gamma = options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
+        // Without a prior nothing has placed the face by its landmarks yet.
+        let lw = match prior {
+            Some(_) => options.landmark_weight,
+            None => options.landmark_weight_without_prior,
+        };
+        let gamma = lw[0] * (lw[1] / lw[0]).powf(s);
         let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
         let mut rules = options.rules.clone();
         rules.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
@@ -809,11 +842,11 @@ pub fn register_with_progress(
             x.iter().sum::<f64>() / x.len() as f64
         }
     };
-    let start_normals = crate::mesh::geometry::face_normals(&TriMesh::new(start.clone(), current.triangles.clone()));
+    let rest = TriMesh::new(rest_positions, current.triangles.clone());
     let flipped = crate::mesh::geometry::face_normals(&current)
         .iter()
-        .zip(&start_normals)
-        .filter(|(a, b)| a.dot(b) < 0.0)
+        .zip(&crate::mesh::geometry::face_normals(&rest))
+        .filter(|(a, b)| *b != &Vector3::zeros() && a.dot(b) <= 0.0)
         .count();
     let metrics = Metrics {
         iod,
