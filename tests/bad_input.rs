@@ -52,7 +52,7 @@ fn scan_in(unit: Unit) -> SimulatedScan {
     simulate(
         ict(),
         &ScanSpec {
-            identity: morphface::synth::seeded_identity(7, 100, [1.2, 0.5]),
+            identity: morphface::synth::seeded_identity(7, 100),
             resolution_mm: 1.5,
             rotation_deg: [4.0, -6.0, 2.0],
             translation_mm: [10.0, -20.0, 400.0],

@@ -553,7 +553,7 @@ fn model_space_icp_fits_a_raw_scan() {
     use morphface::model::fit::{ScanFitOptions, fit_scan};
     use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
     let (_, model) = training();
-    let seeded = morphface::synth::seeded_identity(31, 100, [1.2, 0.6]);
+    let seeded = morphface::synth::seeded_identity(31, 100);
     for (name, spec) in [
         (
             "happy, one view",

@@ -9,7 +9,7 @@ use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
 use nalgebra::Point3;
 
 fn identity(seed: u64, k: usize) -> Vec<f64> {
-    morphface::synth::seeded_identity(seed, k, [1.5, 0.6])
+    morphface::synth::seeded_identity(seed, k)
 }
 
 struct Case {
@@ -105,7 +105,10 @@ fn suite() -> Vec<Case> {
 
 #[test]
 fn simulated_suite_accuracy() {
-    run_suite(RegistrationOptions::default(), 1.1, 0.001);
+    // Folds: the prior's personal-detail bumps turn a few slivers over at
+    // creases (at most 19 visible triangles beyond the aligned template's
+    // when this was written, in about 12,000).
+    run_suite(RegistrationOptions::default(), 1.3, 0.003);
 }
 
 /// Amberg's NICP on the same suite, from the same prior start.
@@ -117,9 +120,20 @@ fn simulated_suite_accuracy_nicp() {
             method: Method::Nicp,
             ..Default::default()
         },
-        1.2,
+        1.3,
         0.01,
     );
+}
+
+/// Triangles of `mesh` turned over against `rest` (same topology).
+fn folds(mesh: &[Point3<f64>], rest: &[Point3<f64>], triangles: &[[u32; 3]]) -> usize {
+    let normal = |p: &[Point3<f64>], t: &[u32; 3]| {
+        (p[t[1] as usize] - p[t[0] as usize]).cross(&(p[t[2] as usize] - p[t[0] as usize]))
+    };
+    triangles
+        .iter()
+        .filter(|t| normal(mesh, t).dot(&normal(rest, t)) <= 0.0)
+        .count()
 }
 
 fn run_suite(options: RegistrationOptions, limit_mm: f64, max_flipped_fraction: f64) {
@@ -170,17 +184,33 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64, max_flipped_fraction: 
         );
         assert!(mean < 3.5, "{}: {mean:.3} mm", case.name);
         assert!(r.mesh.positions.iter().all(|p| p.iter().all(|x| x.is_finite())));
-        // No fold-overs beyond a handful of slivers.
+        // Fold-overs where the scanner saw the face: no more triangles turned
+        // over against the truth than the landmark-aligned template has
+        // (the truth's own personal detail folds small triangles at creases,
+        // which no smooth registration reproduces).
+        let seen: Vec<[u32; 3]> = template
+            .mesh
+            .triangles
+            .iter()
+            .filter(|t| t.iter().all(|&v| s.visible[v as usize]))
+            .copied()
+            .collect();
+        let (ours, baseline) = (
+            folds(&r.mesh.positions, &s.truth, &seen),
+            folds(&rigid, &s.truth, &seen),
+        );
+        println!("  visible triangles flipped against the truth: {ours} (aligned template: {baseline})");
         assert!(
-            (r.metrics.flipped_triangles as f64) < max_flipped_fraction * r.mesh.triangle_count() as f64,
-            "{}: {} flipped triangles",
-            case.name,
-            r.metrics.flipped_triangles
+            ours as f64 <= baseline as f64 + max_flipped_fraction * seen.len() as f64,
+            "{}: {ours} visible triangles flipped against the truth, the aligned template {baseline}",
+            case.name
         );
     }
     let n = suite().len() as f64;
     println!("suite mean {:.3} mm, worst case {:.3} mm", total / n, worst);
-    // Measured 0.95 mm (Laplacian) and 0.97 mm (NICP) when this was written, with 1.5 mm of out-of-model detail.
+    // Identities at the ICT model's natural spread (all 100 modes N(0, 1))
+    // with 1.5 mm of out-of-model detail: 1.16-1.18 mm for both methods
+    // when this was written.
     assert!(
         total / n < limit_mm,
         "{:?}: mean visible error {:.3} mm",

@@ -101,21 +101,14 @@ impl Default for ScanSpec {
     }
 }
 
-/// A reproducible identity for simulated faces: `modes` weights drawn
-/// uniformly from ±`spread[0]` for the first 20 modes (the large ones) and
-/// ±`spread[1]` for the rest, from `seed`. A cheap hash, not a statistical
-/// generator: enough to give every seed its own face.
-pub fn seeded_identity(seed: u64, modes: usize, spread: [f64; 2]) -> Vec<f64> {
-    (0..modes)
-        .map(|k| {
-            let x = (seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(k as u64 * 1442695040888963407)
-                >> 11) as f64
-                / (1u64 << 53) as f64;
-            (x - 0.5) * 2.0 * if k < 20 { spread[0] } else { spread[1] }
-        })
-        .collect()
+/// A reproducible identity for simulated faces: `modes` weights drawn from
+/// N(0, 1), the natural spread of a PCA model's coefficients (every mode,
+/// the small ones too: real people are never confined to a model's first
+/// modes), from `seed`.
+pub fn seeded_identity(seed: u64, modes: usize) -> Vec<f64> {
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x1D3A_7E57_F00D_5EED);
+    let normal = Normal::new(0.0, 1.0).expect("unit normal");
+    (0..modes).map(|_| normal.sample(&mut rng)).collect()
 }
 
 /// A simulated scan and its ground truth.
