@@ -468,6 +468,14 @@ typedef struct mf_registration_options {
    */
   mf_progress_fn progress;
   void *user_data;
+  /**
+   * With `use_prior` non-zero: NULL starts from the template's own prior
+   * (the built-in ICT prior for templates of the ICT topology, none for
+   * others); a model (borrowed for the call, e.g. one built from an
+   * earlier round of registrations) is the prior instead. It must have
+   * the template's vertices; its frame and units may differ.
+   */
+  const struct mf_model *prior_model;
 } mf_registration_options;
 
 /**
@@ -1298,8 +1306,10 @@ mf_status mf_template_create_default(struct mf_template **out);
 
 /**
  * A template from a mesh (copied) and its landmark vertices (`count`
- * indices in iBUG-68 order, `UINT32_MAX` where the template has none), with
- * no shape prior.
+ * indices in iBUG-68 order, `UINT32_MAX` where the template has none). A
+ * mesh with the ICT topology (the built-in template's vertices and
+ * triangles) gets the built-in ICT shape prior; others have none (pass a
+ * model as `prior_model` in the options to give them one).
  *
  * # Safety
  * `mesh` valid; `landmark_vertices` holds `count` entries.
