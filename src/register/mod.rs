@@ -492,7 +492,8 @@ pub fn register_with_progress(
     let mut aligned = template.mesh.clone();
     aligned.positions.iter_mut().for_each(|p| *p = alignment.apply(p));
     // The start shape: the aligned template, or the fitted prior instance below.
-    // The back-of-head shell and the neck plane hold to it; fold-overs are counted against it.
+    // The back-of-head shell and the neck plane hold to it. Fold-overs are
+    // counted against the aligned template, the rest shape the user gave.
     let start = aligned.positions.clone();
     let rest_positions = start.clone();
     let edge = mean_edge_length(&aligned, &Edges::new(&aligned));
