@@ -317,11 +317,8 @@ pub unsafe extern "C" fn mf_register(
         } else {
             None
         };
-        let prior = match (use_prior, &model_prior) {
-            (false, _) => None,
-            (true, Some(p)) => Some(p),
-            (true, None) => t.prior.as_ref(),
-        };
+        // model_prior is only ever set with use_prior.
+        let prior = model_prior.as_ref().or(t.prior.as_ref().filter(|_| use_prior));
         let result = register_with_progress(&t.template, prior, s, &lm, &opts, &mut progress)?;
         unsafe { *out = Box::into_raw(Box::new(mf_registration { result })) };
         Ok(())
