@@ -160,6 +160,33 @@ pub fn gram_product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> faer:
     out
 }
 
+/// `aᵀ a`, computing the lower triangle only (half the work of
+/// [`gram_product`]) and mirroring it.
+pub fn self_gram(a: faer::MatRef<'_, f64>) -> faer::Mat<f64> {
+    use faer::linalg::matmul::triangular::BlockStructure;
+    let k = a.ncols();
+    let mut out = faer::Mat::<f64>::zeros(k, k);
+    crate::parallel::install(|| {
+        faer::linalg::matmul::triangular::matmul(
+            out.as_mut(),
+            BlockStructure::TriangularLower,
+            faer::Accum::Replace,
+            a.transpose(),
+            BlockStructure::Rectangular,
+            a,
+            BlockStructure::Rectangular,
+            1.0,
+            dense_par(),
+        )
+    });
+    for j in 0..k {
+        for i in 0..j {
+            out[(i, j)] = out[(j, i)];
+        }
+    }
+    out
+}
+
 /// `a b` on the library's pool.
 pub fn product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> faer::Mat<f64> {
     let mut out = faer::Mat::<f64>::zeros(a.nrows(), b.ncols());
@@ -185,6 +212,17 @@ pub fn column_mut(m: faer::MatMut<'_, f64>, j: usize) -> &mut [f64] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn self_gram_equals_the_full_product() {
+        let a = faer::Mat::<f64>::from_fn(37, 11, |i, j| ((i * 5 + j * 3) as f64 * 0.41).sin());
+        let (half, full) = (self_gram(a.as_ref()), gram_product(a.as_ref(), a.as_ref()));
+        for i in 0..11 {
+            for j in 0..11 {
+                assert!((half[(i, j)] - full[(i, j)]).abs() < 1e-12, "({i}, {j})");
+            }
+        }
+    }
     use sprs::TriMat;
 
     #[test]

@@ -138,11 +138,28 @@ pub fn repair(mesh: &mut TriMesh, options: &RepairOptions) -> Result<RepairRepor
     }
     if options.remove_duplicates {
         let before = mesh.triangle_count();
-        let mut seen = std::collections::HashSet::with_capacity(before);
-        mesh.triangles.retain(|t| {
-            let mut key = *t;
-            key.sort_unstable();
-            seen.insert(key)
+        // Sorted by vertex set, then by position: the first of each run is kept.
+        let mut keyed: Vec<([u32; 3], u32)> = mesh
+            .triangles
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let mut key = *t;
+                key.sort_unstable();
+                (key, i as u32)
+            })
+            .collect();
+        keyed.sort_unstable();
+        let mut keep = vec![true; before];
+        for pair in keyed.windows(2) {
+            if pair[0].0 == pair[1].0 {
+                keep[pair[1].1 as usize] = false;
+            }
+        }
+        let mut index = 0;
+        mesh.triangles.retain(|_| {
+            index += 1;
+            keep[index - 1]
         });
         report.duplicate_triangles_removed = before - mesh.triangle_count();
     }

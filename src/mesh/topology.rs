@@ -56,15 +56,43 @@ pub struct Edges {
 
 impl Edges {
     pub fn new(mesh: &TriMesh) -> Edges {
-        let mut keyed: Vec<(u64, u32)> = Vec::with_capacity(mesh.triangles.len() * 3);
+        // Corners grouped by the edge's smaller vertex (a counting sort, linear
+        // in the mesh), then each small group sorted by the larger vertex and
+        // the corner: the order of a full sort by (edge, corner), several
+        // times faster on scans of a million corners.
+        let n = mesh.positions.len().max(
+            mesh.triangles
+                .iter()
+                .flatten()
+                .map(|&v| v as usize + 1)
+                .max()
+                .unwrap_or(0),
+        );
+        let mut start = vec![0usize; n + 1];
+        for tri in &mesh.triangles {
+            for k in 0..3 {
+                start[tri[k].min(tri[(k + 1) % 3]) as usize + 1] += 1;
+            }
+        }
+        for v in 0..n {
+            start[v + 1] += start[v];
+        }
+        let mut fill = start.clone();
+        let mut grouped: Vec<(u32, u32)> = vec![(0, 0); mesh.triangles.len() * 3];
         for (t, tri) in mesh.triangles.iter().enumerate() {
             for k in 0..3 {
                 let (a, b) = (tri[k], tri[(k + 1) % 3]);
-                let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
-                keyed.push((key, (t * 3 + k) as u32));
+                let slot = &mut fill[a.min(b) as usize];
+                grouped[*slot] = (a.max(b), (t * 3 + k) as u32);
+                *slot += 1;
             }
         }
-        keyed.sort_unstable();
+        let mut keyed: Vec<(u64, u32)> = Vec::with_capacity(grouped.len());
+        for v in 0..n {
+            let group = &mut grouped[start[v]..start[v + 1]];
+            group.sort_unstable();
+            keyed.extend(group.iter().map(|&(b, corner)| (((v as u64) << 32) | b as u64, corner)));
+        }
         let mut edges = Vec::new();
         let mut offsets = vec![0usize];
         let mut items = Vec::with_capacity(keyed.len());

@@ -279,6 +279,9 @@ pub struct PriorFitOptions {
     pub size_sigma: f64,
     /// The first this many iterations use every third sampled vertex only
     /// (far from the answer, a sparser sample moves the fit just as well).
+    /// The schedules (landmark weight, distance limit) move slowly, and a
+    /// long coarse phase follows them more closely than a short fine one of
+    /// the same cost; the fine iterations at the end settle the detail.
     pub coarse_iterations: usize,
     /// Personal detail outside the prior's span: this many smooth bumps
     /// along the mean face's normals, fitted with the modes.
@@ -294,7 +297,7 @@ pub struct PriorFitOptions {
 impl Default for PriorFitOptions {
     fn default() -> Self {
         PriorFitOptions {
-            iterations: 30,
+            iterations: 60,
             stride: 4,
             noise_iod: 0.03,
             expression_sigma: 0.5,
@@ -302,7 +305,7 @@ impl Default for PriorFitOptions {
             distance_limit: [10.0, 3.0],
             robust_scale: 1.0,
             size_sigma: 0.05,
-            coarse_iterations: 10,
+            coarse_iterations: 52,
             detail_modes: 100,
             detail_width_iod: 0.32,
             detail_sd_iod: 0.008,
@@ -424,7 +427,7 @@ pub fn fit_prior(
         }
         // Fixed parts of the normal equations: BᵀB (the weak point-to-point
         // pull acts on every sample vertex) and Σ B_lᵀ B_l over the landmark rows.
-        let btb = crate::linalg::gram_product(b.as_ref(), b.as_ref());
+        let btb = crate::linalg::self_gram(b.as_ref());
         let mut lm_rows = faer::Mat::<f64>::zeros(3 * lm_pairs.len(), k);
         for (i, (v, _)) in lm_pairs.iter().enumerate() {
             let r = slot[v];
@@ -434,11 +437,15 @@ pub fn fit_prior(
                 }
             }
         }
-        let lm_gram = crate::linalg::gram_product(lm_rows.as_ref(), lm_rows.as_ref());
+        let lm_gram = crate::linalg::self_gram(lm_rows.as_ref());
+        let rows: Vec<f64> = (0..b.nrows())
+            .flat_map(|r| (0..k).map(move |j| (r, j)))
+            .map(|(r, j)| b[(r, j)])
+            .collect();
         Level {
             sample,
             slot,
-            b,
+            rows,
             btb,
             lm_gram,
         }
@@ -463,11 +470,14 @@ pub fn fit_prior(
     let mut x = DVector::<f64>::zeros(k);
     let mut t = *initial;
     let mut mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
+    let mut normals = Vec::new();
+    const NORMAL_REFRESH: usize = 4;
     let rules = CorrespondenceRules::default();
     let mut previous: Option<Vec<correspondence::Correspondence>> = None;
     for iter in 0..options.iterations {
         let level = if iter < coarse_iterations { &coarse } else { &fine };
-        let (sample, slot, b) = (&level.sample, &level.slot, &level.b);
+        let (sample, slot) = (&level.sample, &level.slot);
+        let block = |row: usize| &level.rows[3 * row * k..3 * (row + 1) * k];
         if iter == coarse_iterations {
             previous = None;
         }
@@ -478,11 +488,25 @@ pub fn fit_prior(
         };
         let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
         let lm_weight = options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
-        let inst = instance(&x);
-        mesh.positions = inst.iter().map(|p| t.apply(p)).collect();
-        let normals = vertex_normals(&mesh, NormalWeighting::Angle);
-        let q: Vec<Point3<f64>> = sample.iter().map(|&v| mesh.positions[v]).collect();
-        let qn: Vec<_> = sample.iter().map(|&v| normals[v]).collect();
+        // The instance's displacement at the sample (B x); its normals from
+        // the whole instance every few iterations only (they turn slowly,
+        // and only the 60° compatibility rule reads them), in between turned
+        // with the similarity.
+        let displacement: Vec<nalgebra::Vector3<f64>> =
+            (0..sample.len()).map(|row| displacement_at(level, row, &x)).collect();
+        if iter % NORMAL_REFRESH == 0 || iter == coarse_iterations {
+            mesh.positions = instance(&x);
+            normals = vertex_normals(&mesh, NormalWeighting::Angle);
+        }
+        let q: Vec<Point3<f64>> = sample
+            .iter()
+            .zip(&displacement)
+            .map(|(&v, d)| t.apply(&(prior.mean[v] + d)))
+            .collect();
+        let qn: Vec<_> = sample
+            .iter()
+            .map(|&v| (t.rotation * normals[v]).try_normalize(0.0).unwrap_or_default())
+            .collect();
         let mut r = rules.clone();
         r.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
         // Occluders and hair sit millimetres off the skin: robust weights keep them from dragging the fit.
@@ -502,11 +526,12 @@ pub fn fit_prior(
         // points: only PᵀP changes from one iteration to the next.
         const POINT_WEIGHT: f64 = 0.1;
         let inv = t.inverse();
-        let mut p = faer::Mat::<f64>::zeros(sample.len(), k);
+        let accepted = corr.iter().filter(|c| c.status == Status::Accepted).count();
+        let mut p = Vec::with_capacity(accepted * k);
         let mut w_res = vec![nalgebra::Vector3::<f64>::zeros(); sample.len()];
         for (row, c) in corr.iter().enumerate() {
             let v = sample[row];
-            let here = inst[v] - prior.mean[v];
+            let here = displacement[row];
             if c.status != Status::Accepted {
                 w_res[row] += here * POINT_WEIGHT;
                 continue;
@@ -515,25 +540,27 @@ pub fn fit_prior(
             let to_target = inv.apply(&c.target) - prior.mean[v];
             w_res[row] += n * (c.weight * n.dot(&to_target)) + (here + (to_target - here) * c.weight) * POINT_WEIGHT;
             let sw = c.weight.sqrt();
-            for j in 0..k {
-                p[(row, j)] = sw * (n.x * b[(3 * row, j)] + n.y * b[(3 * row + 1, j)] + n.z * b[(3 * row + 2, j)]);
-            }
+            let (bx, rest) = block(row).split_at(k);
+            let (by, bz) = rest.split_at(k);
+            let (nx, ny, nz) = (sw * n.x, sw * n.y, sw * n.z);
+            p.extend(bx.iter().zip(by).zip(bz).map(|((x, y), z)| nx * x + ny * y + nz * z));
         }
         for (v, q) in &lm_pairs {
             w_res[slot[v]] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
         }
-        let gram = crate::linalg::gram_product(p.as_ref(), p.as_ref());
+        let p = faer::MatRef::from_row_major_slice(&p, accepted, k);
+        let gram = crate::linalg::self_gram(p);
         let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| {
             gram[(i, j)] + POINT_WEIGHT * level.btb[(i, j)] + lm_weight * level.lm_gram[(i, j)]
         });
-        let rhs = DVector::<f64>::from_fn(k, |j, _| {
-            let col = crate::linalg::column(b.as_ref(), j);
-            w_res
-                .iter()
-                .enumerate()
-                .map(|(r, g)| col[3 * r] * g.x + col[3 * r + 1] * g.y + col[3 * r + 2] * g.z)
-                .sum()
-        });
+        let mut rhs = DVector::<f64>::zeros(k);
+        for (row, g) in w_res.iter().enumerate() {
+            let (bx, rest) = block(row).split_at(k);
+            let (by, bz) = rest.split_at(k);
+            for (((o, x), y), z) in rhs.iter_mut().zip(bx).zip(by).zip(bz) {
+                *o += x * g.x + y * g.y + z * g.z;
+            }
+        }
         for j in 0..k {
             let prior_sd = if j < kid {
                 1.0
@@ -554,20 +581,21 @@ pub fn fit_prior(
         if let Some(sol) = box_constrained_solve(&normal, &rhs, &bounded) {
             x = sol;
         }
-        // Similarity update from the accepted pairs and the landmarks.
-        let inst = instance(&x);
+        // Similarity update from the accepted pairs and the landmarks, with
+        // the new instance at the sample vertices only (mean + B x).
+        let at_sample = |row: usize| prior.mean[sample[row]] + displacement_at(level, row, &x);
         let mut src = Vec::new();
         let mut dst = Vec::new();
         let mut ww = Vec::new();
         for (row, c) in corr.iter().enumerate() {
             if c.status == Status::Accepted {
-                src.push(inst[sample[row]]);
+                src.push(at_sample(row));
                 dst.push(c.target);
                 ww.push(c.weight);
             }
         }
         for (v, q) in &lm_pairs {
-            src.push(inst[*v]);
+            src.push(at_sample(slot[v]));
             dst.push(*q);
             ww.push(lm_weight);
         }
@@ -597,10 +625,19 @@ pub fn fit_prior(
 struct Level {
     sample: Vec<usize>,
     slot: std::collections::HashMap<usize, usize>,
-    /// The modes at the sample, `3|S| × k`.
-    b: faer::Mat<f64>,
+    /// The modes at the sample, `3|S| × k`, row-major: the three rows of a
+    /// sample vertex are contiguous, as every per-vertex product wants them.
+    rows: Vec<f64>,
     btb: faer::Mat<f64>,
     lm_gram: faer::Mat<f64>,
+}
+
+/// `B x` at sample vertex `row` of `level`: the fitted displacement from the mean there.
+fn displacement_at(level: &Level, row: usize, x: &DVector<f64>) -> nalgebra::Vector3<f64> {
+    let k = x.len();
+    let block = &level.rows[3 * row * k..3 * (row + 1) * k];
+    let dot = |b: &[f64]| b.iter().zip(x.iter()).map(|(b, x)| b * x).sum::<f64>();
+    nalgebra::Vector3::new(dot(&block[..k]), dot(&block[k..2 * k]), dot(&block[2 * k..]))
 }
 
 /// Smooth normal displacements of the prior's mean face: `value(v, j)` is
@@ -692,11 +729,58 @@ impl DetailBasis {
 /// not faces. Clamping an unconstrained solution is not enough, since the
 /// other weights were chosen to compensate the clamped ones (it turned one
 /// expression into a mix of opposite shapes on the simulated suite).
-/// Active set first (variables that leave the box are fixed at the bound
-/// they crossed and the rest re-solved), then projected coordinate descent,
-/// which also releases bounds the active set fixed too eagerly.
+/// The free unknowns are eliminated first (one Cholesky factorisation):
+/// what remains is the same problem on the bounded unknowns alone, with the
+/// Schur complement as its matrix, a fraction of the size; the free
+/// unknowns follow from the bounded ones by back-substitution.
 fn box_constrained_solve(n: &DMatrix<f64>, g: &DVector<f64>, bounded: &[bool]) -> Option<DVector<f64>> {
     let k = g.len();
+    let (free, boxed): (Vec<usize>, Vec<usize>) = (0..k).partition(|&j| !bounded[j]);
+    let pick =
+        |rows: &[usize], cols: &[usize]| DMatrix::<f64>::from_fn(rows.len(), cols.len(), |r, c| n[(rows[r], cols[c])]);
+    let n_ff = pick(&free, &free);
+    let n_fb = pick(&free, &boxed);
+    let g_f = DVector::<f64>::from_iterator(free.len(), free.iter().map(|&j| g[j]));
+    let g_b = DVector::<f64>::from_iterator(boxed.len(), boxed.iter().map(|&j| g[j]));
+    // faer's blocked Cholesky: several times nalgebra's at this size.
+    let llt = faer::Mat::<f64>::from_fn(free.len(), free.len(), |r, c| n_ff[(r, c)])
+        .llt(faer::Side::Lower)
+        .ok()?;
+    let solve = |m: &DMatrix<f64>| {
+        use faer::linalg::solvers::Solve;
+        let mut rhs = faer::Mat::<f64>::from_fn(m.nrows(), m.ncols(), |r, c| m[(r, c)]);
+        llt.solve_in_place(rhs.as_mut());
+        DMatrix::<f64>::from_fn(m.nrows(), m.ncols(), |r, c| rhs[(r, c)])
+    };
+    // x_f = N_ff⁻¹ (g_f − N_fb x_b): the reduced problem in x_b has the
+    // matrix N_bb − N_bf N_ff⁻¹ N_fb and the vector g_b − N_bf N_ff⁻¹ g_f.
+    let ff_fb = solve(&n_fb);
+    let ff_g = solve(&DMatrix::from_column_slice(g_f.len(), 1, g_f.as_slice()))
+        .column(0)
+        .into_owned();
+    let schur = pick(&boxed, &boxed) - n_fb.transpose() * &ff_fb;
+    let reduced_g = g_b - n_fb.transpose() * &ff_g;
+    let x_b = unit_box_solve(&schur, &reduced_g)?;
+    let x_f = ff_g - ff_fb * &x_b;
+    let mut x = DVector::<f64>::zeros(k);
+    for (r, &j) in free.iter().enumerate() {
+        x[j] = x_f[r];
+    }
+    for (r, &j) in boxed.iter().enumerate() {
+        x[j] = x_b[r];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Minimises `½ xᵀ N x − gᵀ x` (N symmetric positive definite) over the
+/// unit box. Active set first (unknowns that leave the box are fixed at the
+/// bound they crossed and the rest re-solved), then projected coordinate
+/// descent, which also releases bounds the active set fixed too eagerly.
+fn unit_box_solve(n: &DMatrix<f64>, g: &DVector<f64>) -> Option<DVector<f64>> {
+    let k = g.len();
+    if k == 0 {
+        return Some(DVector::zeros(0));
+    }
     let mut fixed: Vec<Option<f64>> = vec![None; k];
     let mut x = DVector::<f64>::zeros(k);
     for _ in 0..k + 1 {
@@ -714,7 +798,7 @@ fn box_constrained_solve(n: &DMatrix<f64>, g: &DVector<f64>, bounded: &[bool]) -
         let mut violated = false;
         for (r, &j) in free.iter().enumerate() {
             x[j] = sol[r];
-            if bounded[j] && !(0.0..=1.0).contains(&sol[r]) {
+            if !(0.0..=1.0).contains(&sol[r]) {
                 fixed[j] = Some(sol[r].clamp(0.0, 1.0));
                 violated = true;
             }
@@ -737,10 +821,7 @@ fn box_constrained_solve(n: &DMatrix<f64>, g: &DVector<f64>, bounded: &[bool]) -
             if d <= 0.0 {
                 continue;
             }
-            let mut new = x[j] + residual[j] / d;
-            if bounded[j] {
-                new = new.clamp(0.0, 1.0);
-            }
+            let new = (x[j] + residual[j] / d).clamp(0.0, 1.0);
             let delta = new - x[j];
             if delta != 0.0 {
                 x[j] = new;
@@ -752,7 +833,7 @@ fn box_constrained_solve(n: &DMatrix<f64>, g: &DVector<f64>, bounded: &[bool]) -
             break;
         }
     }
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    Some(x)
 }
 
 #[cfg(test)]
