@@ -212,6 +212,7 @@ pub fn column_mut(m: faer::MatMut<'_, f64>, j: usize) -> &mut [f64] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sprs::TriMat;
 
     #[test]
     fn self_gram_equals_the_full_product() {
@@ -223,7 +224,6 @@ mod tests {
             }
         }
     }
-    use sprs::TriMat;
 
     #[test]
     fn solves_a_laplacian_system_and_refactorises() {

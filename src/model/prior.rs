@@ -477,7 +477,6 @@ pub fn fit_prior(
     for iter in 0..options.iterations {
         let level = if iter < coarse_iterations { &coarse } else { &fine };
         let (sample, slot) = (&level.sample, &level.slot);
-        let block = |row: usize| &level.rows[3 * row * k..3 * (row + 1) * k];
         if iter == coarse_iterations {
             previous = None;
         }
@@ -540,8 +539,7 @@ pub fn fit_prior(
             let to_target = inv.apply(&c.target) - prior.mean[v];
             w_res[row] += n * (c.weight * n.dot(&to_target)) + (here + (to_target - here) * c.weight) * POINT_WEIGHT;
             let sw = c.weight.sqrt();
-            let (bx, rest) = block(row).split_at(k);
-            let (by, bz) = rest.split_at(k);
+            let (bx, by, bz) = level.block(row, k);
             let (nx, ny, nz) = (sw * n.x, sw * n.y, sw * n.z);
             p.extend(bx.iter().zip(by).zip(bz).map(|((x, y), z)| nx * x + ny * y + nz * z));
         }
@@ -555,8 +553,7 @@ pub fn fit_prior(
         });
         let mut rhs = DVector::<f64>::zeros(k);
         for (row, g) in w_res.iter().enumerate() {
-            let (bx, rest) = block(row).split_at(k);
-            let (by, bz) = rest.split_at(k);
+            let (bx, by, bz) = level.block(row, k);
             for (((o, x), y), z) in rhs.iter_mut().zip(bx).zip(by).zip(bz) {
                 *o += x * g.x + y * g.y + z * g.z;
             }
@@ -632,12 +629,20 @@ struct Level {
     lm_gram: faer::Mat<f64>,
 }
 
+impl Level {
+    /// The x, y and z rows of B (each of `k` modes) at sample vertex `row`.
+    fn block(&self, row: usize, k: usize) -> (&[f64], &[f64], &[f64]) {
+        let (bx, rest) = self.rows[3 * row * k..3 * (row + 1) * k].split_at(k);
+        let (by, bz) = rest.split_at(k);
+        (bx, by, bz)
+    }
+}
+
 /// `B x` at sample vertex `row` of `level`: the fitted displacement from the mean there.
 fn displacement_at(level: &Level, row: usize, x: &DVector<f64>) -> nalgebra::Vector3<f64> {
-    let k = x.len();
-    let block = &level.rows[3 * row * k..3 * (row + 1) * k];
+    let (bx, by, bz) = level.block(row, x.len());
     let dot = |b: &[f64]| b.iter().zip(x.iter()).map(|(b, x)| b * x).sum::<f64>();
-    nalgebra::Vector3::new(dot(&block[..k]), dot(&block[k..2 * k]), dot(&block[2 * k..]))
+    nalgebra::Vector3::new(dot(bx), dot(by), dot(bz))
 }
 
 /// Smooth normal displacements of the prior's mean face: `value(v, j)` is
@@ -738,26 +743,21 @@ fn box_constrained_solve(n: &DMatrix<f64>, g: &DVector<f64>, bounded: &[bool]) -
     let (free, boxed): (Vec<usize>, Vec<usize>) = (0..k).partition(|&j| !bounded[j]);
     let pick =
         |rows: &[usize], cols: &[usize]| DMatrix::<f64>::from_fn(rows.len(), cols.len(), |r, c| n[(rows[r], cols[c])]);
-    let n_ff = pick(&free, &free);
     let n_fb = pick(&free, &boxed);
-    let g_f = DVector::<f64>::from_iterator(free.len(), free.iter().map(|&j| g[j]));
     let g_b = DVector::<f64>::from_iterator(boxed.len(), boxed.iter().map(|&j| g[j]));
-    // faer's blocked Cholesky: several times nalgebra's at this size.
-    let llt = faer::Mat::<f64>::from_fn(free.len(), free.len(), |r, c| n_ff[(r, c)])
+    // faer's blocked Cholesky (several times nalgebra's at this size), one
+    // solve for [N_fb | g_f]: x_f = N_ff⁻¹ (g_f − N_fb x_b), so the reduced
+    // problem in x_b has the matrix N_bb − N_bf N_ff⁻¹ N_fb and the vector
+    // g_b − N_bf N_ff⁻¹ g_f.
+    let llt = faer::Mat::<f64>::from_fn(free.len(), free.len(), |r, c| n[(free[r], free[c])])
         .llt(faer::Side::Lower)
         .ok()?;
-    let solve = |m: &DMatrix<f64>| {
-        use faer::linalg::solvers::Solve;
-        let mut rhs = faer::Mat::<f64>::from_fn(m.nrows(), m.ncols(), |r, c| m[(r, c)]);
-        llt.solve_in_place(rhs.as_mut());
-        DMatrix::<f64>::from_fn(m.nrows(), m.ncols(), |r, c| rhs[(r, c)])
-    };
-    // x_f = N_ff⁻¹ (g_f − N_fb x_b): the reduced problem in x_b has the
-    // matrix N_bb − N_bf N_ff⁻¹ N_fb and the vector g_b − N_bf N_ff⁻¹ g_f.
-    let ff_fb = solve(&n_fb);
-    let ff_g = solve(&DMatrix::from_column_slice(g_f.len(), 1, g_f.as_slice()))
-        .column(0)
-        .into_owned();
+    let mut solved = faer::Mat::<f64>::from_fn(free.len(), boxed.len() + 1, |r, c| {
+        if c < boxed.len() { n_fb[(r, c)] } else { g[free[r]] }
+    });
+    faer::linalg::solvers::Solve::solve_in_place(&llt, solved.as_mut());
+    let ff_fb = DMatrix::<f64>::from_fn(free.len(), boxed.len(), |r, c| solved[(r, c)]);
+    let ff_g = DVector::<f64>::from_fn(free.len(), |r, _| solved[(r, boxed.len())]);
     let schur = pick(&boxed, &boxed) - n_fb.transpose() * &ff_fb;
     let reduced_g = g_b - n_fb.transpose() * &ff_g;
     let x_b = unit_box_solve(&schur, &reduced_g)?;
