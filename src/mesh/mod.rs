@@ -14,6 +14,7 @@ pub mod deformation;
 pub mod geometry;
 pub mod laplacian;
 pub mod repair;
+pub mod resample;
 pub mod topology;
 
 use nalgebra::{Point3, Vector3};

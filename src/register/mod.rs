@@ -94,6 +94,12 @@ pub struct RegistrationOptions {
     pub mouth_curve: bool,
     /// Weights of the three constraints.
     pub constraint_weight: f64,
+    /// Scans much denser than this mean edge (in mean template edges) are
+    /// resampled to it before anything else (see
+    /// [`crate::mesh::resample::resample_to_edge`]), so that a scan of a
+    /// million points costs about what one at this density does. `None`
+    /// fits every triangle.
+    pub scan_resolution: Option<f64>,
 }
 
 impl Default for RegistrationOptions {
@@ -113,6 +119,10 @@ impl Default for RegistrationOptions {
             back_shell: true,
             mouth_curve: false,
             constraint_weight: 1.0,
+            // facebench dev (0.95 mm scan edges, 3.1 mm template edges),
+            // resampled to 0.6 template edges: 0.954 against 0.966 mm, and
+            // 2.43 against 3.09 s per registration.
+            scan_resolution: Some(0.6),
         }
     }
 }
@@ -151,6 +161,13 @@ impl RegistrationOptions {
         for (what, v) in scalars {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(what, v));
+            }
+        }
+        if let Some(k) = self.scan_resolution {
+            if !(k.is_finite() && k > 0.0) {
+                return Err(RegisterError::Invalid(format!(
+                    "scan_resolution must be positive and finite, got {k}"
+                )));
             }
         }
         if let Some(k) = self.clean_distance_iod {
@@ -259,6 +276,10 @@ pub struct Registration {
     pub alignment: Similarity,
     pub landmark_inliers: Vec<bool>,
     pub scan_vertices_removed: usize,
+    /// Scan triangles after resampling (see
+    /// [`RegistrationOptions::scan_resolution`]; the scan's own count when it
+    /// was not resampled), before cleaning.
+    pub scan_triangles_resampled: usize,
     /// Scan triangles whose winding was reversed: to agree with their
     /// neighbours, or, for a whole patch facing inwards, with the aligned
     /// template (merged views wound differently, inverted exports).
@@ -510,7 +531,14 @@ pub fn register_with_progress(
 
     // 2. Cleaning.
     let t = Instant::now();
-    let mut work_scan = TriMesh::new(scan.positions.clone(), scan.triangles.clone());
+    let mut work_scan = match options
+        .scan_resolution
+        .and_then(|k| crate::mesh::resample::resample_to_edge(scan, k * edge))
+    {
+        Some(resampled) => TriMesh::new(resampled.positions, resampled.triangles),
+        None => TriMesh::new(scan.positions.clone(), scan.triangles.clone()),
+    };
+    let scan_triangles_resampled = work_scan.triangle_count();
     // The aligned template's surface, for cleaning and for orienting the scan.
     let template_surface = SurfaceIndex::new(&aligned).map_err(RegisterError::Template)?;
     let removed = match options.clean_distance_iod {
@@ -867,6 +895,7 @@ pub fn register_with_progress(
         alignment,
         landmark_inliers: a.inliers,
         scan_vertices_removed: removed,
+        scan_triangles_resampled,
         scan_triangles_reoriented: reoriented,
         metrics,
         log,
