@@ -109,7 +109,7 @@ impl Default for RegistrationOptions {
             stiffness: vec![300.0, 100.0, 30.0, 10.0, 3.0],
             iterations_per_stage: 2,
             landmark_weight: [1.0, 0.1],
-            landmark_weight_without_prior: [10.0, 1.0],
+            landmark_weight_without_prior: [30.0, 3.0],
             normal_weight: 1.0,
             rules: CorrespondenceRules::default(),
             distance_limit: [10.0, 4.0],
