@@ -139,6 +139,25 @@ fn errors_name_the_problem_and_write_nothing() {
         1,
         "no temporary file is left behind"
     );
+
+    let registered = dir.path().join("registered.ply");
+    for bad in ["0", "-1", "nan", "fine"] {
+        let out = morphface(&[
+            "register",
+            "--scan",
+            // Refused before anything is read.
+            "/no/such/scan.ply",
+            "--scan-landmarks",
+            "/no/such/landmarks.txt",
+            "--out",
+            registered.to_str().unwrap(),
+            &format!("--scan-resolution={bad}"),
+        ]);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--scan-resolution") && err.contains(bad), "{err}");
+        assert!(!registered.exists());
+    }
 }
 
 #[test]

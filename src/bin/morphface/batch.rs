@@ -151,6 +151,7 @@ pub fn run(
                             Some(&corr),
                             prior,
                             method,
+                            None,
                             super::Output::Quiet,
                         )
                     }))

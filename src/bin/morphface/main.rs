@@ -166,6 +166,12 @@ enum Command {
         /// laplacian (the paper's, default) or nicp (Amberg's optimal-step NICP).
         #[arg(long, default_value = "laplacian")]
         method: String,
+        /// Scans much denser than this mean edge length, in mean template
+        /// edges, are resampled to it first, so that the cost stops growing
+        /// with the scan (default: the library's, 0.6); `none` fits every
+        /// scan triangle.
+        #[arg(long)]
+        scan_resolution: Option<String>,
     },
     /// Writes a synthetic training set in the ICT topology (millimetres):
     /// people drawn from the ICT identity distribution with personal shape
@@ -576,6 +582,7 @@ fn main() -> ExitCode {
             corresponded,
             prior,
             method,
+            scan_resolution,
         } => register(
             &scan,
             &scan_landmarks,
@@ -586,6 +593,7 @@ fn main() -> ExitCode {
             corresponded.as_deref(),
             &prior,
             &method,
+            scan_resolution.as_deref(),
             if json { Output::Json } else { Output::Normal },
         ),
         Command::MakePrior {
@@ -713,6 +721,7 @@ fn main() -> ExitCode {
             None,
             "auto",
             "laplacian",
+            None,
             if json { Output::Json } else { Output::Normal },
         ),
         Command::Render {
@@ -1347,9 +1356,22 @@ fn register(
     corresponded: Option<&Path>,
     prior: &str,
     method: &str,
+    scan_resolution: Option<&str>,
     output: Output,
 ) -> Result<()> {
     use morphface::register::{Method, RegistrationOptions, Template, register_with_prior};
+    let scan_resolution = match scan_resolution {
+        None => RegistrationOptions::default().scan_resolution,
+        Some("none") => None,
+        Some(text) => match text.parse::<f64>() {
+            Ok(k) if k.is_finite() && k > 0.0 => Some(k),
+            _ => {
+                return Err(format!(
+                    "--scan-resolution must be a positive number of template edges or `none`, got '{text}'"
+                ));
+            }
+        },
+    };
     let method = match method {
         "laplacian" => Method::Laplacian,
         "nicp" => Method::Nicp,
@@ -1365,6 +1387,7 @@ fn register(
     let points = read_scan_landmarks(scan_landmarks, template.landmarks.len())?;
     let options = RegistrationOptions {
         method,
+        scan_resolution,
         ..Default::default()
     };
     let r = register_with_prior(&template, prior.as_ref(), &scan, &points, &options)
