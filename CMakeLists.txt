@@ -23,8 +23,9 @@ set(_out "${MORPHFACE_CARGO_TARGET_DIR}/${_profile_dir}")
 set(MORPHFACE_SHARED "${_out}/libmorphface.so")
 set(MORPHFACE_STATIC "${_out}/libmorphface.a")
 # The libraries a Rust static library needs on the consumer's link line
-# (`cargo rustc -- --print native-static-libs`).
-set(MORPHFACE_STATIC_DEPS Threads::Threads dl m rt util)
+# (`cargo rustc -- --print native-static-libs`); stdc++ for meshoptimizer,
+# which the scan resampling compiles in.
+set(MORPHFACE_STATIC_DEPS Threads::Threads dl m rt util stdc++)
 
 # cargo decides itself what is out of date, so the command always runs.
 add_custom_target(morphface_cargo ALL
