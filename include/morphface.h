@@ -1340,7 +1340,9 @@ mf_status mf_template_mesh(const struct mf_template *template_,
 /**
  * Fills `options` with the defaults (neck plane and back-of-head shell on, mouth curve
  * off (it folds the ICT template's lips; see the Rust `RegistrationOptions`), prior on,
- * stiffness 300 to 3 in 5 stages of 2 iterations, no callback).
+ * stiffness 300 to 3 in 5 stages of 2 iterations, no callback). Scans much denser than
+ * the template are resampled to 0.6 template edges before the fit, with every registration
+ * (the Rust `RegistrationOptions::scan_resolution`).
  *
  * # Safety
  * `options` writable.

@@ -211,7 +211,9 @@ pub unsafe extern "C" fn mf_template_mesh(
 
 /// Fills `options` with the defaults (neck plane and back-of-head shell on, mouth curve
 /// off (it folds the ICT template's lips; see the Rust `RegistrationOptions`), prior on,
-/// stiffness 300 to 3 in 5 stages of 2 iterations, no callback).
+/// stiffness 300 to 3 in 5 stages of 2 iterations, no callback). Scans much denser than
+/// the template are resampled to 0.6 template edges before the fit, with every registration
+/// (the Rust `RegistrationOptions::scan_resolution`).
 ///
 /// # Safety
 /// `options` writable.

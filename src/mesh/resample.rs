@@ -38,6 +38,10 @@ pub fn mean_edge_length_estimate(mesh: &TriMesh) -> f64 {
 /// non-manifold spots where clusters meet; the registration's cleaning and
 /// orientation steps expect them.
 pub fn resample_to_edge(mesh: &TriMesh, target_edge: f64) -> Option<TriMesh> {
+    // meshoptimizer trusts its indices: an invalid mesh is left to the caller.
+    if mesh.validate().is_err() {
+        return None;
+    }
     let f = mesh.triangles.len();
     let edge = mean_edge_length_estimate(mesh);
     if !(target_edge.is_finite() && target_edge > 0.0 && edge > 0.0) {
@@ -63,8 +67,10 @@ pub fn resample_to_edge(mesh: &TriMesh, target_edge: f64) -> Option<TriMesh> {
             [d.x as f32, d.y as f32, d.z as f32]
         })
         .collect();
+    // SAFETY: `[f32; 3]` is 12 plain bytes without padding, and `local` outlives `bytes`.
     let bytes: &[u8] = unsafe { std::slice::from_raw_parts(local.as_ptr().cast(), local.len() * 12) };
     let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0).ok()?;
+    // SAFETY: `[u32; 3]` is three `u32`s without padding; the indices are in range (validated).
     let indices: &[u32] = unsafe { std::slice::from_raw_parts(mesh.triangles.as_ptr().cast(), f * 3) };
     // Boundary vertices are locked, so that holes (nostrils, an open mouth,
     // what a view missed) keep their exact outline: the correspondence rules
@@ -126,6 +132,10 @@ mod tests {
         assert!((0.03..0.15).contains(&ratio), "triangle ratio {ratio}");
         let e = mean_edge_length_estimate(&r);
         assert!((0.2..0.8).contains(&e), "mean edge {e}");
+        // The outline is kept whole: all 800 boundary vertices of the grid.
+        let on_border = |x: f64| x == 1.0e4 || x == 1.0e4 + 200.0 * 0.1;
+        let border = r.positions.iter().filter(|p| on_border(p.x) || on_border(p.y)).count();
+        assert_eq!(border, 800);
         // Every kept vertex is an input vertex, exactly.
         for p in &r.positions {
             let (i, j) = ((p.x - 1.0e4) / 0.1, (p.y - 1.0e4) / 0.1);
@@ -142,5 +152,11 @@ mod tests {
         assert!(resample_to_edge(&mesh, 0.05).is_none());
         assert!(resample_to_edge(&mesh, f64::NAN).is_none());
         assert!(resample_to_edge(&TriMesh::default(), 1.0).is_none());
+        let mut broken = grid(50, 0.01, 0.0);
+        broken.triangles[0][0] = 1_000_000;
+        assert!(
+            resample_to_edge(&broken, 1.0).is_none(),
+            "an index out of range is refused"
+        );
     }
 }
