@@ -76,13 +76,7 @@ pub fn resample_to_edge(mesh: &TriMesh, target_edge: f64) -> Option<TriMesh> {
     // what a view missed) keep their exact outline: the correspondence rules
     // reject targets on the scan's boundary (on the facebench dev suite, at
     // 0.6 template edges: 0.954 mm with the locks, 0.963 without).
-    let edges = super::topology::Edges::new(mesh);
-    let mut lock = vec![false; mesh.positions.len()];
-    for e in edges.boundary_edges() {
-        let [a, b] = edges.edges[e as usize];
-        lock[a as usize] = true;
-        lock[b as usize] = true;
-    }
+    let lock = super::topology::Edges::new(mesh).boundary_vertex_flags(mesh.positions.len());
     // The triangle count decides; an error bound of the whole extent never binds.
     let kept = meshopt::simplify_sloppy_with_locks(indices, &adapter, &lock, wanted * 3, 1.0, None);
     if kept.is_empty() {
@@ -104,23 +98,14 @@ pub fn resample_to_edge(mesh: &TriMesh, target_edge: f64) -> Option<TriMesh> {
 mod tests {
     use super::*;
 
-    /// A flat grid of `n` x `n` squares of side `h`, two triangles each.
+    /// The project's test grid of `n` x `n` squares, scaled to side `h` and
+    /// moved to `offset` on every axis.
     fn grid(n: usize, h: f64, offset: f64) -> TriMesh {
-        let mut positions = Vec::new();
-        for j in 0..=n {
-            for i in 0..=n {
-                positions.push(Point3::new(offset + i as f64 * h, offset + j as f64 * h, offset));
-            }
+        let mut mesh = crate::mesh::test_meshes::grid(n, |_, _| 0.0);
+        for p in &mut mesh.positions {
+            *p = Point3::new(offset + p.x * h, offset + p.y * h, offset);
         }
-        let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
-        let mut triangles = Vec::new();
-        for j in 0..n {
-            for i in 0..n {
-                triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-                triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-            }
-        }
-        TriMesh::new(positions, triangles)
+        mesh
     }
 
     #[test]

@@ -140,6 +140,17 @@ impl Edges {
             .collect()
     }
 
+    /// Per vertex of a mesh with `vertex_count` vertices: whether it ends a boundary edge.
+    pub fn boundary_vertex_flags(&self, vertex_count: usize) -> Vec<bool> {
+        let mut flags = vec![false; vertex_count];
+        for e in self.boundary_edges() {
+            let [a, b] = self.edges[e as usize];
+            flags[a as usize] = true;
+            flags[b as usize] = true;
+        }
+        flags
+    }
+
     /// Edges used by three or more triangles.
     pub fn non_manifold_edges(&self) -> Vec<u32> {
         (0..self.len())
