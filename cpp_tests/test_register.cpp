@@ -157,7 +157,7 @@ TEST(Register, BadInput) {
     EXPECT_EQ(mf_register(templ.get(), far.get(), morphface::points_view(lm), nullptr, &r), MF_ERROR_NO_OVERLAP);
     mf_registration_options o;
     ASSERT_EQ(mf_registration_options_default(&o), MF_OK);
-    o.stages = 0;
+    o.stiffness_first = 300.0;  // a first stiffness without the last one and the stages
     EXPECT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(lm), &o, &r), MF_ERROR_INVALID_ARGUMENT);
     o = mf_registration_options{};
     EXPECT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(lm), &o, &r), MF_ERROR_INVALID_ARGUMENT);

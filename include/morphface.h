@@ -452,15 +452,25 @@ typedef struct mf_registration_options {
   int32_t use_prior;
   /**
    * Stiffness of the first and last stage; `stages` values geometrically in between.
+   * All three 0 (the default): the library's schedule for the path taken, which
+   * differs with and without a prior (the Rust `Schedule::with_prior` and
+   * `Schedule::without_prior`); otherwise all three must be set.
    */
   double stiffness_first;
   double stiffness_last;
   uint32_t stages;
+  /**
+   * Gauss-Newton iterations per stage; 0 (the default): the path's.
+   */
   uint32_t iterations_per_stage;
   /**
-   * Non-zero to enable each of the paper's constraints.
+   * Hold the neck boundary on its plane: 1 on, 0 off, negative (the default):
+   * the path's (on after a prior fit, off without a prior).
    */
   int32_t neck_plane;
+  /**
+   * Non-zero to enable each of the other two constraints.
+   */
   int32_t back_shell;
   int32_t mouth_curve;
   /**
@@ -1338,10 +1348,12 @@ mf_status mf_template_mesh(const struct mf_template *template_,
                            size_t *landmarks);
 
 /**
- * Fills `options` with the defaults (neck plane and back-of-head shell on, mouth curve
- * off (it folds the ICT template's lips; see the Rust `RegistrationOptions`), prior on,
- * stiffness 300 to 3 in 5 stages of 2 iterations, no callback). Scans much denser than
- * the template are resampled to 0.6 template edges before the fit, with every registration
+ * Fills `options` with the defaults: prior on, the library's stage schedule for the path
+ * taken (stiffness, stages, iterations per stage and neck plane 0 or negative; with a
+ * prior: stiffness 300 to 3 in 5 stages of 2 iterations, neck plane on; without one:
+ * 10000 to 3 in 8 stages of 5 iterations, neck plane off), back-of-head shell on, mouth
+ * curve off (it folds the ICT template's lips), no callback. Scans much denser than the
+ * template are resampled to 0.6 template edges before the fit, with every registration
  * (the Rust `RegistrationOptions::scan_resolution`).
  *
  * # Safety
@@ -1352,8 +1364,7 @@ mf_status mf_registration_options_default(struct mf_registration_options *option
 /**
  * Registers the template onto `scan` (its own frame and units) given the
  * scan's landmarks in the template's landmark order (NaN for missing ones;
- * at least 3, not collinear). `options` NULL means defaults. On success
- * `*out` owns the result.
+ * at least 3, not collinear). `options` NULL means defaults. On success `*out` owns the result.
  *
  * # Safety
  * Handles valid; `scan_landmarks` as documented; `options` NULL or initialised.

@@ -17,7 +17,7 @@ use morphface::model::fit::{FitOptions, fit_mesh};
 use morphface::model::ict::IctModel;
 use morphface::model::morphable::{ModelError, MorphableModel};
 use morphface::model::prior::ShapePrior;
-use morphface::register::{RegisterError, Registration, RegistrationOptions, Template, register_with_prior};
+use morphface::register::{RegisterError, Registration, RegistrationOptions, Schedule, Template, register_with_prior};
 use morphface::rigid::RigidError;
 use morphface::synth::{ScanSpec, SimulatedScan, Unit, simulate};
 use nalgebra::{Point3, Vector3};
@@ -911,15 +911,32 @@ fn divergence_and_singular_systems_are_reported() {
             ..Default::default()
         },
         RegistrationOptions {
-            landmark_weight: [f64::INFINITY, 1.0],
+            with_prior: Schedule {
+                landmark_weight: [f64::INFINITY, 1.0],
+                ..Schedule::with_prior()
+            },
+            ..Default::default()
+        },
+        // The schedule that does not run is checked too.
+        RegistrationOptions {
+            without_prior: Schedule {
+                robust_scale: -1.0,
+                ..Schedule::without_prior()
+            },
             ..Default::default()
         },
         RegistrationOptions {
-            stiffness: vec![],
+            with_prior: Schedule {
+                stiffness: vec![],
+                ..Schedule::with_prior()
+            },
             ..Default::default()
         },
         RegistrationOptions {
-            iterations_per_stage: 0,
+            with_prior: Schedule {
+                iterations_per_stage: 0,
+                ..Schedule::with_prior()
+            },
             ..Default::default()
         },
     ] {
@@ -931,15 +948,24 @@ fn divergence_and_singular_systems_are_reported() {
     // ... and extreme but valid ones give finite vertices or a named failure.
     for options in [
         RegistrationOptions {
-            landmark_weight: [1e300, 1e300],
+            with_prior: Schedule {
+                landmark_weight: [1e300, 1e300],
+                ..Schedule::with_prior()
+            },
             ..Default::default()
         },
         RegistrationOptions {
-            stiffness: vec![1e-300],
+            with_prior: Schedule {
+                stiffness: vec![1e-300],
+                ..Schedule::with_prior()
+            },
             ..Default::default()
         },
         RegistrationOptions {
-            stiffness: vec![1e300],
+            with_prior: Schedule {
+                stiffness: vec![1e300],
+                ..Schedule::with_prior()
+            },
             ..Default::default()
         },
     ] {

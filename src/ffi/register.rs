@@ -50,12 +50,18 @@ pub struct mf_registration_options {
     /// Non-zero: start from the template's shape prior fitted to the scan (when it has one).
     pub use_prior: i32,
     /// Stiffness of the first and last stage; `stages` values geometrically in between.
+    /// All three 0 (the default): the library's schedule for the path taken, which
+    /// differs with and without a prior (the Rust `Schedule::with_prior` and
+    /// `Schedule::without_prior`); otherwise all three must be set.
     pub stiffness_first: f64,
     pub stiffness_last: f64,
     pub stages: u32,
+    /// Gauss-Newton iterations per stage; 0 (the default): the path's.
     pub iterations_per_stage: u32,
-    /// Non-zero to enable each of the paper's constraints.
+    /// Hold the neck boundary on its plane: 1 on, 0 off, negative (the default):
+    /// the path's (on after a prior fit, off without a prior).
     pub neck_plane: i32,
+    /// Non-zero to enable each of the other two constraints.
     pub back_shell: i32,
     pub mouth_curve: i32,
     /// Optional progress callback and its user data.
@@ -209,10 +215,12 @@ pub unsafe extern "C" fn mf_template_mesh(
     })
 }
 
-/// Fills `options` with the defaults (neck plane and back-of-head shell on, mouth curve
-/// off (it folds the ICT template's lips; see the Rust `RegistrationOptions`), prior on,
-/// stiffness 300 to 3 in 5 stages of 2 iterations, no callback). Scans much denser than
-/// the template are resampled to 0.6 template edges before the fit, with every registration
+/// Fills `options` with the defaults: prior on, the library's stage schedule for the path
+/// taken (stiffness, stages, iterations per stage and neck plane 0 or negative; with a
+/// prior: stiffness 300 to 3 in 5 stages of 2 iterations, neck plane on; without one:
+/// 10000 to 3 in 8 stages of 5 iterations, neck plane off), back-of-head shell on, mouth
+/// curve off (it folds the ICT template's lips), no callback. Scans much denser than the
+/// template are resampled to 0.6 template edges before the fit, with every registration
 /// (the Rust `RegistrationOptions::scan_resolution`).
 ///
 /// # Safety
@@ -226,11 +234,11 @@ pub unsafe extern "C" fn mf_registration_options_default(options: *mut mf_regist
             *o = mf_registration_options {
                 struct_size: std::mem::size_of::<mf_registration_options>() as u32,
                 use_prior: 1,
-                stiffness_first: d.stiffness[0],
-                stiffness_last: *d.stiffness.last().unwrap(),
-                stages: d.stiffness.len() as u32,
-                iterations_per_stage: d.iterations_per_stage as u32,
-                neck_plane: d.neck_plane as i32,
+                stiffness_first: 0.0,
+                stiffness_last: 0.0,
+                stages: 0,
+                iterations_per_stage: 0,
+                neck_plane: -1,
                 back_shell: d.back_shell as i32,
                 mouth_curve: d.mouth_curve as i32,
                 progress: None,
@@ -244,8 +252,7 @@ pub unsafe extern "C" fn mf_registration_options_default(options: *mut mf_regist
 
 /// Registers the template onto `scan` (its own frame and units) given the
 /// scan's landmarks in the template's landmark order (NaN for missing ones;
-/// at least 3, not collinear). `options` NULL means defaults. On success
-/// `*out` owns the result.
+/// at least 3, not collinear). `options` NULL means defaults. On success `*out` owns the result.
 ///
 /// # Safety
 /// Handles valid; `scan_landmarks` as documented; `options` NULL or initialised.
@@ -274,27 +281,40 @@ pub unsafe extern "C" fn mf_register(
                     "options.struct_size is not set; use mf_registration_options_default",
                 ));
             }
+            use_prior = o.use_prior != 0;
+            // The caller's overrides go into both schedules: which one runs
+            // depends on whether the template has a prior.
             let ok = |x: f64| x.is_finite() && x > 0.0;
-            if !ok(o.stiffness_first) || !ok(o.stiffness_last) || o.stages == 0 || o.stages > 100 {
+            let stiffness_given = o.stiffness_first != 0.0 || o.stiffness_last != 0.0 || o.stages != 0;
+            if stiffness_given && (!ok(o.stiffness_first) || !ok(o.stiffness_last) || o.stages == 0 || o.stages > 100) {
                 return Err(FfiError::invalid(
-                    "stiffness values must be positive and stages in 1..=100",
+                    "stiffness_first, stiffness_last and stages must be all 0 (the library's schedule) or positive, with stages in 1..=100",
                 ));
             }
-            if o.iterations_per_stage == 0 || o.iterations_per_stage > 100 {
-                return Err(FfiError::invalid("iterations_per_stage must be in 1..=100"));
+            if o.iterations_per_stage > 100 {
+                return Err(FfiError::invalid(
+                    "iterations_per_stage must be in 0..=100 (0: the library's)",
+                ));
             }
-            let k = o.stages as usize;
-            opts.stiffness = (0..k)
-                .map(|i| {
-                    let s = if k > 1 { i as f64 / (k - 1) as f64 } else { 1.0 };
-                    o.stiffness_first * (o.stiffness_last / o.stiffness_first).powf(s)
-                })
-                .collect();
-            opts.iterations_per_stage = o.iterations_per_stage as usize;
-            opts.neck_plane = o.neck_plane != 0;
+            for schedule in [&mut opts.with_prior, &mut opts.without_prior] {
+                if stiffness_given {
+                    let k = o.stages as usize;
+                    schedule.stiffness = (0..k)
+                        .map(|i| {
+                            let s = if k > 1 { i as f64 / (k - 1) as f64 } else { 1.0 };
+                            o.stiffness_first * (o.stiffness_last / o.stiffness_first).powf(s)
+                        })
+                        .collect();
+                }
+                if o.iterations_per_stage != 0 {
+                    schedule.iterations_per_stage = o.iterations_per_stage as usize;
+                }
+                if o.neck_plane >= 0 {
+                    schedule.neck_plane = o.neck_plane != 0;
+                }
+            }
             opts.back_shell = o.back_shell != 0;
             opts.mouth_curve = o.mouth_curve != 0;
-            use_prior = o.use_prior != 0;
             prior_model = o.prior_model;
             callback = o.progress;
             user_data = o.user_data;

@@ -55,10 +55,12 @@ pub enum Method {
     Nicp,
 }
 
-/// Registration settings. The defaults suit face scans of any unit.
+/// How the non-rigid fit proceeds, stage by stage. A registration that
+/// starts from a fitted shape prior and one that starts from the
+/// landmark-aligned template (the plain method) need different ones:
+/// [`Schedule::with_prior`] and [`Schedule::without_prior`].
 #[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct RegistrationOptions {
-    pub method: Method,
+pub struct Schedule {
     /// Stiffness α of each stage, decreasing.
     pub stiffness: Vec<f64>,
     /// Gauss-Newton iterations per stage (fewer when the mesh stops moving).
@@ -66,31 +68,95 @@ pub struct RegistrationOptions {
     /// targets in the fitting loop); each iteration costs new closest
     /// points and three solves.
     pub iterations_per_stage: usize,
-    /// Landmark weight γ at the first and the last stage (geometric in
-    /// between), after a prior fit. Light: the prior fit has already placed
-    /// the face by its landmarks, and annotations carry millimetres of noise
-    /// that drag vertices sideways.
+    /// Landmark weight γ at the first and the last stage, geometric in between.
     pub landmark_weight: [f64; 2],
-    /// The same without a prior (the plain method), where the landmarks are
-    /// all that holds the face's parts in place along the surface.
-    pub landmark_weight_without_prior: [f64; 2],
+    /// Robust (Geman-McClure) weights with this scale, in mean template edges; 0: off.
+    pub robust_scale: f64,
+    /// Hold the template's neck boundary on the plane it spans at the start.
+    pub neck_plane: bool,
+}
+
+impl Schedule {
+    /// After a prior fit: the fitted instance already has the person's
+    /// proportions, placed by the landmarks, so the fit starts fairly loose,
+    /// the landmarks are light (annotations carry millimetres of noise that
+    /// drag vertices sideways) and the neck plane spanned by the instance is
+    /// the person's.
+    pub fn with_prior() -> Schedule {
+        Schedule {
+            stiffness: vec![300.0, 100.0, 30.0, 10.0, 3.0],
+            iterations_per_stage: 2,
+            landmark_weight: [1.0, 0.1],
+            robust_scale: 1.0,
+            neck_plane: true,
+        }
+    }
+
+    /// Without a prior (the plain method): the aligned template has the mean
+    /// proportions, so the fit starts much stiffer (the first stages move
+    /// the whole head as smoothly as a warp) and takes more iterations per
+    /// stage, the landmarks are all that hold the face's parts in place
+    /// along the surface, the data term tolerates the larger residuals of
+    /// the first stages, and the neck plane stays off (the template's neck
+    /// boundary is not the person's).
+    pub fn without_prior() -> Schedule {
+        Schedule {
+            stiffness: vec![10000.0, 3000.0, 1000.0, 300.0, 100.0, 30.0, 10.0, 3.0],
+            iterations_per_stage: 5,
+            landmark_weight: [30.0, 3.0],
+            robust_scale: 3.0,
+            neck_plane: false,
+        }
+    }
+
+    fn validate(&self, name: &str) -> Result<(), RegisterError> {
+        if self.stiffness.is_empty() || self.stiffness.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
+            return Err(RegisterError::Invalid(format!(
+                "{name}.stiffness needs positive finite values, got {:?}",
+                self.stiffness
+            )));
+        }
+        if self.iterations_per_stage == 0 {
+            return Err(RegisterError::Invalid(format!(
+                "{name}.iterations_per_stage must be at least 1"
+            )));
+        }
+        for (what, v) in [
+            ("landmark_weight[0]", self.landmark_weight[0]),
+            ("landmark_weight[1]", self.landmark_weight[1]),
+            ("robust_scale", self.robust_scale),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(RegisterError::Invalid(format!(
+                    "{name}.{what} must be finite and non-negative, got {v}"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Registration settings. The defaults suit face scans of any unit.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RegistrationOptions {
+    pub method: Method,
+    /// The schedule of a registration that starts from a fitted prior.
+    pub with_prior: Schedule,
+    /// The schedule of one that starts from the aligned template.
+    pub without_prior: Schedule,
     /// Weight β tying the auxiliary normals to the previous iterate's.
     pub normal_weight: f64,
     /// Correspondence rules; the distance limit shrinks from `distance_limit[0]`
     /// to `distance_limit[1]` mean template edges over the stages.
     pub rules: CorrespondenceRules,
     pub distance_limit: [f64; 2],
-    /// Robust (Geman-McClure) weights with this scale, in mean template edges; 0: off.
-    pub robust_scale: f64,
     /// Drop scan parts farther than this fraction of the IOD from the aligned template.
     pub clean_distance_iod: Option<f64>,
-    pub neck_plane: bool,
+    /// Hold the back of the head to the start shape where the scan has no data.
     pub back_shell: bool,
     /// Match the template's mouth loop to the scan's inner-lip curve (from
-    /// landmarks 60-67; open mouths only). Off by default: on the simulated
-    /// suite it folded the lips of the ICT template, whose mouth hole lies
-    /// behind the lips' contact line, and cost accuracy (surprise: 42 flipped
-    /// triangles, 1.55 mm, against none and 1.52 mm without it).
+    /// landmarks 60-67; open mouths only). Off by default: it folds the lips
+    /// of the ICT template, whose mouth hole lies behind the lips' contact line.
     pub mouth_curve: bool,
     /// Weights of the three constraints.
     pub constraint_weight: f64,
@@ -106,61 +172,44 @@ impl Default for RegistrationOptions {
     fn default() -> Self {
         RegistrationOptions {
             method: Method::Laplacian,
-            stiffness: vec![300.0, 100.0, 30.0, 10.0, 3.0],
-            iterations_per_stage: 2,
-            landmark_weight: [1.0, 0.1],
-            landmark_weight_without_prior: [30.0, 3.0],
+            with_prior: Schedule::with_prior(),
+            without_prior: Schedule::without_prior(),
             normal_weight: 1.0,
             rules: CorrespondenceRules::default(),
             distance_limit: [10.0, 4.0],
-            robust_scale: 1.0,
             clean_distance_iod: Some(0.35),
-            neck_plane: true,
             back_shell: true,
             mouth_curve: false,
             constraint_weight: 1.0,
-            // facebench dev (0.95 mm scan edges, 3.1 mm template edges),
-            // resampled to 0.6 template edges: 0.954 against 0.966 mm, and
-            // 2.43 against 3.09 s per registration.
             scan_resolution: Some(0.6),
         }
     }
 }
 
 impl RegistrationOptions {
+    /// The schedule a registration with or without a prior follows.
+    pub fn schedule(&self, has_prior: bool) -> &Schedule {
+        if has_prior {
+            &self.with_prior
+        } else {
+            &self.without_prior
+        }
+    }
+
     /// Checks that every weight and limit is finite and in range, naming the first that is not.
     pub fn validate(&self) -> Result<(), RegisterError> {
-        let bad =
-            |what: &str, v: f64| RegisterError::Invalid(format!("{what} must be finite and non-negative, got {v}"));
-        if self.stiffness.is_empty() || self.stiffness.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
-            return Err(RegisterError::Invalid(format!(
-                "the stiffness schedule needs positive finite values, got {:?}",
-                self.stiffness
-            )));
-        }
-        if self.iterations_per_stage == 0 {
-            return Err(RegisterError::Invalid("iterations_per_stage must be at least 1".into()));
-        }
-        let scalars = [
-            ("landmark_weight[0]", self.landmark_weight[0]),
-            ("landmark_weight[1]", self.landmark_weight[1]),
-            (
-                "landmark_weight_without_prior[0]",
-                self.landmark_weight_without_prior[0],
-            ),
-            (
-                "landmark_weight_without_prior[1]",
-                self.landmark_weight_without_prior[1],
-            ),
+        self.with_prior.validate("with_prior")?;
+        self.without_prior.validate("without_prior")?;
+        for (what, v) in [
             ("normal_weight", self.normal_weight),
             ("distance_limit[0]", self.distance_limit[0]),
             ("distance_limit[1]", self.distance_limit[1]),
-            ("robust_scale", self.robust_scale),
             ("constraint_weight", self.constraint_weight),
-        ];
-        for (what, v) in scalars {
+        ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(bad(what, v));
+                return Err(RegisterError::Invalid(format!(
+                    "{what} must be finite and non-negative, got {v}"
+                )));
             }
         }
         if let Some(k) = self.scan_resolution {
@@ -484,7 +533,8 @@ pub fn register_with_progress(
     options: &RegistrationOptions,
     progress: &mut dyn FnMut(f64) -> bool,
 ) -> Result<Registration, RegisterError> {
-    let total_steps = (options.stiffness.len() * options.iterations_per_stage + 3) as f64;
+    let schedule = options.schedule(prior.is_some());
+    let total_steps = (schedule.stiffness.len() * schedule.iterations_per_stage + 3) as f64;
     let mut step = 0.0;
     let mut tick = |progress: &mut dyn FnMut(f64) -> bool| {
         step += 1.0;
@@ -593,7 +643,7 @@ pub fn register_with_progress(
     let d = deformation_smoothness(&aligned, &gradient);
     let dtd: CsMat<f64> = &d.transpose_view().to_csr() * &d;
     // The constraint geometry, from the aligned template.
-    let neck_plane = if options.neck_plane && template.regions.neck_boundary.len() >= 3 {
+    let neck_plane = if schedule.neck_plane && template.regions.neck_boundary.len() >= 3 {
         let pts: Vec<Point3<f64>> = template
             .regions
             .neck_boundary
@@ -636,33 +686,29 @@ pub fn register_with_progress(
     let mut nicp = nicp::Nicp::new(&aligned, edge);
     let mut nicp_x = nicp::Nicp::identity(n);
     let mut log = Vec::new();
-    let stages = options.stiffness.len();
+    let stages = schedule.stiffness.len();
     let mut current = aligned.clone();
     let mut previous: Option<Vec<correspondence::Correspondence>> = None;
-    for (stage, &alpha) in options.stiffness.iter().enumerate() {
+    for (stage, &alpha) in schedule.stiffness.iter().enumerate() {
         let s = if stages > 1 {
             stage as f64 / (stages - 1) as f64
         } else {
             1.0
         };
-        // Without a prior nothing has placed the face by its landmarks yet.
-        let lw = match prior {
-            Some(_) => options.landmark_weight,
-            None => options.landmark_weight_without_prior,
-        };
+        let lw = schedule.landmark_weight;
         let gamma = lw[0] * (lw[1] / lw[0]).powf(s);
         let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
         let mut rules = options.rules.clone();
         rules.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
-        if options.robust_scale > 0.0 {
+        if schedule.robust_scale > 0.0 {
             rules.robust = Some(RobustWeight::GemanMcClure {
-                scale: options.robust_scale * edge,
+                scale: schedule.robust_scale * edge,
             });
         }
         // Per-vertex weights of the stage's factorisation (see below).
         let mut slot: Vec<f64> = Vec::new();
         let mut factorised_stage = false;
-        for _ in 0..options.iterations_per_stage {
+        for _ in 0..schedule.iterations_per_stage {
             let t = Instant::now();
             current.positions.clone_from(&v);
             let normals = vertex_normals(&current, NormalWeighting::Angle);
