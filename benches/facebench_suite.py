@@ -27,20 +27,26 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 
-def register(binary, case_dir, out_dir, extra):
+def register(binary, case_dir, out_dir, extra, landmarks=True):
     name = case_dir.name
     out = out_dir / f"{name}.ply"
     report = out_dir / f"{name}.json"
+    given = ["--scan-landmarks", str(case_dir / "scan_landmarks.txt")] if landmarks else []
     t0 = time.time()
     p = subprocess.run(
-        [binary, "register", "--scan", str(case_dir / "scan.ply"), "--scan-landmarks",
-         str(case_dir / "scan_landmarks.txt"), "--out", str(out), "--report", str(report), *extra],
+        [binary, "register", "--scan", str(case_dir / "scan.ply"), *given,
+         "--out", str(out), "--report", str(report), *extra],
         capture_output=True, text=True)
     wall = time.time() - t0
     if p.returncode != 0:
         print(f"{name}: morphface failed: {p.stderr.strip()}", file=sys.stderr)
         return name, None, wall
     return name, json.loads(report.read_text()), wall
+
+
+def seconds(rep):
+    """Registration time, landmark detection included."""
+    return rep["timings"]["total"] + (rep.get("detection") or {}).get("seconds", 0.0)
 
 
 def peer_trimesh(python, facebench, case_dir, out_dir, template_dir):
@@ -74,13 +80,15 @@ def main():
     ap.add_argument("--peer-trimesh", action="store_true")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--label", default="morphface")
+    ap.add_argument("--no-landmarks", action="store_true",
+                    help="register without the scan's landmarks (they are detected; facebench's stay for scoring)")
     ap.add_argument("extra", nargs="*", help="extra arguments for morphface register (after --)")
     a = ap.parse_args()
     cases = [ln.strip() for ln in open(a.suite / "cases.txt") if ln.strip()]
     ours = a.work / a.label
     ours.mkdir(parents=True, exist_ok=True)
     with ThreadPoolExecutor(a.jobs) as pool:
-        runs = list(pool.map(lambda c: register(a.binary, a.suite / c, ours, a.extra), cases))
+        runs = list(pool.map(lambda c: register(a.binary, a.suite / c, ours, a.extra, not a.no_landmarks), cases))
     reports = {name: (rep, wall) for name, rep, wall in runs}
     scores = score(a.python, a.facebench, a.suite, ours)
     peer_scores, peer_times = {}, {}
@@ -107,14 +115,14 @@ def main():
             continue
         row = (f"{c:30s} {vis(scores, c):8.3f} {s['corr_visible']['mm']['p95']:8.3f} "
                f"{s['corr_hidden']['mm']['mean'] or float('nan'):8.3f} {s['landmarks']['mm']['mean']:6.2f} "
-               f"{s['sanity']['flipped_triangles']:5d} {rep['timings']['total'] if rep else wall:7.2f}")
+               f"{s['sanity']['flipped_triangles']:5d} {seconds(rep) if rep else wall:7.2f}")
         if a.peer_trimesh:
             ps = peer_scores.get(c)
             row += (f" | {vis(peer_scores, c):8.3f} {ps['sanity']['flipped_triangles'] if ps else -1:5d}"
                     f" {peer_times.get(c, float('nan')):7.1f}")
         print(row)
     done = [c for c in cases if c in scores]
-    times = [reports[c][0]["timings"]["total"] for c in done if reports[c][0]]
+    times = [seconds(reports[c][0]) for c in done if reports[c][0]]
     mean = statistics.mean(vis(scores, c) for c in done)
     line = (f"{'MEAN (' + str(len(done)) + ' cases)':30s} {mean:8.3f}   max {max(vis(scores, c) for c in done):.3f}"
             f"   median time {statistics.median(times):.2f} s   flipped {sum(scores[c]['sanity']['flipped_triangles'] for c in done)}")

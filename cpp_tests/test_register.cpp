@@ -137,6 +137,57 @@ TEST(Register, ProgressAndCancellation) {
     EXPECT_GT(calls, 1);
 }
 
+TEST(Register, WithoutLandmarks) {
+    const auto templ = morphface::Template::default_ict();
+    auto scan = morphface::Mesh::load(kScan);
+    scan.repair();  // as `morphface register` does
+    const auto lm = morphface::load_landmarks(kLandmarks);
+    std::vector<double> found(3 * lm.size()), confidence(lm.size());
+    ASSERT_EQ(mf_detect_landmarks(templ.get(), scan.get(), found.data(), confidence.data(), lm.size()), MF_OK);
+    // Against the annotation, where both have the point, in IODs.
+    const auto dist = [](const double* a, const morphface::Point& b) {
+        return std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) + (a[2] - b[2]) * (a[2] - b[2]));
+    };
+    const double eye[3] = {lm[36][0], lm[36][1], lm[36][2]};
+    const double iod = dist(eye, lm[45]);
+    double sum = 0;
+    int n = 0;
+    for (std::size_t i = 0; i < lm.size(); ++i) {
+        const double d = dist(&found[3 * i], lm[i]);
+        if (std::isfinite(d)) {
+            sum += d;
+            ++n;
+        }
+        EXPECT_TRUE(confidence[i] >= 0.0 && confidence[i] <= 1.0);
+    }
+    std::printf("  detected landmarks: %d shown, %.2f %% IOD from the annotation\n", n, 100.0 * sum / n / iod);
+    EXPECT_GT(n, 40);
+    EXPECT_LT(sum / n, 0.1 * iod);
+    EXPECT_EQ(mf_detect_landmarks(templ.get(), scan.get(), found.data(), nullptr, lm.size() - 1),
+              MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_EQ(mf_detect_landmarks(templ.get(), scan.get(), nullptr, nullptr, lm.size()), MF_ERROR_NULL_ARGUMENT);
+
+    // An empty landmark view registers from the detected landmarks, exactly as
+    // `morphface register` without --scan-landmarks does.
+    mf_points_view none{};
+    mf_registration* raw = nullptr;
+    ASSERT_EQ(mf_register(templ.get(), scan.get(), none, nullptr, &raw), MF_OK);
+    mf_mesh* result = nullptr;
+    ASSERT_EQ(mf_registration_mesh(raw, &result), MF_OK);
+    const morphface::Mesh ours(result);
+    mf_registration_destroy(raw);
+    const auto out = (std::filesystem::temp_directory_path() / ("morphface-free-" + std::to_string(::getpid()) + ".ply")).string();
+    const std::string cmd = std::string(MORPHFACE_CLI) + " register --scan '" + kScan + "' --out '" + out + "' 2>/dev/null";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    const auto rust = morphface::Mesh::load(out).vertices();
+    std::filesystem::remove(out);
+    const auto mine = ours.vertices();
+    ASSERT_EQ(rust.size(), mine.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < mine.size(); ++i) worst = std::max(worst, support::max_abs_diff(mine[i], rust[i]));
+    EXPECT_EQ(worst, 0.0) << "deterministic: the same mesh to the bit";
+}
+
 TEST(Register, BadInput) {
     const auto templ = morphface::Template::default_ict();
     auto scan = morphface::Mesh::load(kScan);

@@ -1364,7 +1364,11 @@ mf_status mf_registration_options_default(struct mf_registration_options *option
 /**
  * Registers the template onto `scan` (its own frame and units) given the
  * scan's landmarks in the template's landmark order (NaN for missing ones;
- * at least 3, not collinear). `options` NULL means defaults. On success `*out` owns the result.
+ * at least 3, not collinear). An empty `scan_landmarks` view (count 0, data
+ * NULL, e.g. zero-initialised) registers without landmarks: the face, its units, pose and
+ * landmarks are found in the scan first, as `mf_detect_landmarks` does
+ * (`MF_ERROR_NO_OVERLAP` when the scan shows no face or more than one).
+ * `options` NULL means defaults. On success `*out` owns the result.
  *
  * # Safety
  * Handles valid; `scan_landmarks` as documented; `options` NULL or initialised.
@@ -1374,6 +1378,26 @@ mf_status mf_register(const struct mf_template *template_,
                       struct mf_points_view scan_landmarks,
                       const struct mf_registration_options *options,
                       struct mf_registration **out);
+
+/**
+ * Finds the face in `scan` (any frame, orientation and unit) and writes the
+ * template's landmarks on it, in the scan's frame and units: `count` must be
+ * the template's landmark count (68 for the built-in one); `points` receives
+ * `3 * count` doubles (x, y, z per landmark, NaN where the scan does not show
+ * it), `confidence` (may be NULL) `count` values in [0, 1]. The template's
+ * shape prior (the built-in ICT prior for templates of its topology) is
+ * fitted to read them off; a template without one is placed rigidly.
+ * `MF_ERROR_NO_OVERLAP` when the scan shows no face or more than one.
+ *
+ * # Safety
+ * Handles valid; `points` writable for `3 * count` doubles, `confidence`
+ * NULL or writable for `count`.
+ */
+mf_status mf_detect_landmarks(const struct mf_template *template_,
+                              const struct mf_mesh *scan,
+                              double *points,
+                              double *confidence,
+                              size_t count);
 
 /**
  * Frees a registration result (NULL accepted).

@@ -39,10 +39,13 @@ fn write_scans(dir: &Path) -> std::path::PathBuf {
             "1.2",
         ]);
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-        csv.push_str(&format!(
-            "case{i}/scan.ply,case{i}/landmarks.txt,person{},{expression}\n",
-            i % 2
-        ));
+        // The last row has no landmarks: they are detected.
+        let landmarks = if i == 4 {
+            String::new()
+        } else {
+            format!("case{i}/landmarks.txt")
+        };
+        csv.push_str(&format!("case{i}/scan.ply,{landmarks},person{},{expression}\n", i % 2));
     }
     std::fs::write(
         dir.join("broken.ply"),
@@ -141,6 +144,8 @@ fn batch_skips_failures_resumes_and_shards() {
     assert_eq!(metrics.lines().count(), 7, "{metrics}");
     assert_eq!(metrics.matches(",failed,").count(), 1, "{metrics}");
     assert!(read(&full.join("logs/00006_person9_neutral.error.txt")).len() > 10);
+    let free: serde_json::Value = serde_json::from_slice(&read(&full.join("logs/00005_person0_anger.json"))).unwrap();
+    assert_eq!(free["landmarks"], "detected", "the row without landmarks");
     let registered = String::from_utf8(read(&full.join("registered.csv"))).unwrap();
     assert_eq!(registered.lines().count(), 6, "{registered}");
     assert!(registered.starts_with("mesh,identity,expression\n"));

@@ -257,3 +257,75 @@ fn repair_align_and_denoise() {
     println!("denoised: {err:.2} mm from the truth with 0.6 mm scanner noise");
     assert!(err < 1.5, "{err}");
 }
+
+#[test]
+fn landmarks_are_detected_checked_and_registered_from() {
+    let dir = tempfile::tempdir().unwrap();
+    let james = common::data_dir().join("scans/james");
+    let scan = james.join("james.obj");
+    // The annotation with the nose tip moved by 3 cm: the check flags it.
+    let annotated = morphface::io::landmarks::read_landmarks(james.join("james_landmarks_ibug68.txt"))
+        .unwrap()
+        .points;
+    let mut wrong = annotated.clone();
+    wrong[30].x += 30.0;
+    let wrong_path = dir.path().join("wrong.txt");
+    morphface::io::landmarks::write_landmarks_text(&wrong_path, &wrong).unwrap();
+    let found = dir.path().join("found.txt");
+    let out = morphface(&[
+        "landmarks",
+        "--scan",
+        scan.to_str().unwrap(),
+        "--out",
+        found.to_str().unwrap(),
+        "--check",
+        wrong_path.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let points = morphface::io::landmarks::read_landmarks(&found).unwrap().points;
+    assert_eq!(points.len(), 68);
+    assert!(r["landmarks_shown"].as_u64().unwrap() >= 40, "{r}");
+    assert_eq!(r["detection"]["confidence"].as_array().unwrap().len(), 68);
+    let flagged: Vec<u64> = r["check"]["flagged"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert!(flagged.contains(&30), "{flagged:?}");
+    // James's jaw annotation follows his silhouette, not the template's
+    // contour vertices; the inner face agrees.
+    let inner = flagged.iter().filter(|&&i| i >= 17).count();
+    assert!(inner < 15, "most annotations agree with the detection: {flagged:?}");
+    // Register without --scan-landmarks: the report says they were detected.
+    let registered = dir.path().join("r.ply");
+    let out = morphface(&[
+        "register",
+        "--scan",
+        scan.to_str().unwrap(),
+        "--out",
+        registered.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["landmarks"], "detected");
+    assert!(r["detection"]["score"].as_f64().unwrap() > 0.2);
+    assert!(
+        r["metrics"]["point_to_surface_percent_iod"].as_f64().unwrap() < 2.0,
+        "{r}"
+    );
+    // A bad check distance is refused before anything is read.
+    let out = morphface(&[
+        "landmarks",
+        "--scan",
+        "/no/such.ply",
+        "--out",
+        found.to_str().unwrap(),
+        "--check-distance=-1",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--check-distance"));
+}

@@ -6,6 +6,7 @@ use super::status::{FfiError, MF_ERROR_BUFFER_TOO_SMALL, boundary, mf_status};
 use super::views::{mf_points_view, read_points};
 use super::{out_ptr, reference};
 use crate::model::prior::ShapePrior;
+use crate::register::detect::{DetectionOptions, detect_landmarks};
 use crate::register::{RegisterError, Registration, RegistrationOptions, Template, register_with_progress};
 use std::ffi::c_void;
 
@@ -106,7 +107,10 @@ impl From<RegisterError> for FfiError {
             RegisterError::Landmarks(_) | RegisterError::ScanLandmarks(_) => MF_ERROR_DEGENERATE,
             RegisterError::LandmarkCount { .. } | RegisterError::Invalid(_) => MF_ERROR_INVALID_ARGUMENT,
             RegisterError::Solve(_) | RegisterError::Diverged { .. } => MF_ERROR_NOT_CONVERGED,
-            RegisterError::NoOverlap | RegisterError::AllCorrespondencesRejected { .. } => MF_ERROR_NO_OVERLAP,
+            RegisterError::NoOverlap
+            | RegisterError::AllCorrespondencesRejected { .. }
+            | RegisterError::NoFace { .. }
+            | RegisterError::SeveralFaces { .. } => MF_ERROR_NO_OVERLAP,
             RegisterError::Cancelled => MF_ERROR_CANCELLED,
         };
         FfiError::new(status, e.to_string())
@@ -252,7 +256,11 @@ pub unsafe extern "C" fn mf_registration_options_default(options: *mut mf_regist
 
 /// Registers the template onto `scan` (its own frame and units) given the
 /// scan's landmarks in the template's landmark order (NaN for missing ones;
-/// at least 3, not collinear). `options` NULL means defaults. On success `*out` owns the result.
+/// at least 3, not collinear). An empty `scan_landmarks` view (count 0, data
+/// NULL, e.g. zero-initialised) registers without landmarks: the face, its units, pose and
+/// landmarks are found in the scan first, as `mf_detect_landmarks` does
+/// (`MF_ERROR_NO_OVERLAP` when the scan shows no face or more than one).
+/// `options` NULL means defaults. On success `*out` owns the result.
 ///
 /// # Safety
 /// Handles valid; `scan_landmarks` as documented; `options` NULL or initialised.
@@ -268,7 +276,12 @@ pub unsafe extern "C" fn mf_register(
         let t = unsafe { reference(template, "template") }?;
         let s = &unsafe { reference(scan, "scan") }?.mesh;
         let out = out_ptr(out, "out")?;
-        let lm = unsafe { read_points(&scan_landmarks, "scan_landmarks") }?;
+        // A zero-initialised view (count 0, data NULL): no landmarks.
+        let lm = if scan_landmarks.count == 0 && scan_landmarks.data.is_null() {
+            Vec::new()
+        } else {
+            unsafe { read_points(&scan_landmarks, "scan_landmarks") }?
+        };
         let mut opts = RegistrationOptions::default();
         let mut use_prior = true;
         let mut prior_model: *const mf_model = std::ptr::null();
@@ -341,8 +354,60 @@ pub unsafe extern "C" fn mf_register(
         };
         // model_prior is only ever set with use_prior.
         let prior = model_prior.as_ref().or(t.prior.as_ref().filter(|_| use_prior));
+        // No landmarks: the face, its units and pose are found in the scan.
+        let lm = if lm.is_empty() {
+            detect_landmarks(&t.template, prior, s, &DetectionOptions::default())?.fitted_landmarks
+        } else {
+            lm
+        };
         let result = register_with_progress(&t.template, prior, s, &lm, &opts, &mut progress)?;
         unsafe { *out = Box::into_raw(Box::new(mf_registration { result })) };
+        Ok(())
+    })
+}
+
+/// Finds the face in `scan` (any frame, orientation and unit) and writes the
+/// template's landmarks on it, in the scan's frame and units: `count` must be
+/// the template's landmark count (68 for the built-in one); `points` receives
+/// `3 * count` doubles (x, y, z per landmark, NaN where the scan does not show
+/// it), `confidence` (may be NULL) `count` values in [0, 1]. The template's
+/// shape prior (the built-in ICT prior for templates of its topology) is
+/// fitted to read them off; a template without one is placed rigidly.
+/// `MF_ERROR_NO_OVERLAP` when the scan shows no face or more than one.
+///
+/// # Safety
+/// Handles valid; `points` writable for `3 * count` doubles, `confidence`
+/// NULL or writable for `count`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_detect_landmarks(
+    template: *const mf_template,
+    scan: *const mf_mesh,
+    points: *mut f64,
+    confidence: *mut f64,
+    count: usize,
+) -> mf_status {
+    boundary(|| {
+        let t = unsafe { reference(template, "template") }?;
+        let s = &unsafe { reference(scan, "scan") }?.mesh;
+        if points.is_null() {
+            return Err(FfiError::new(super::status::MF_ERROR_NULL_ARGUMENT, "points is NULL"));
+        }
+        if count != t.template.landmarks.len() {
+            return Err(FfiError::invalid(format!(
+                "count is {count}, but the template has {} landmarks",
+                t.template.landmarks.len()
+            )));
+        }
+        let d = detect_landmarks(&t.template, t.prior.as_ref(), s, &DetectionOptions::default())?;
+        // SAFETY: the caller guarantees the documented sizes.
+        let out = unsafe { std::slice::from_raw_parts_mut(points, 3 * count) };
+        for (o, p) in out.chunks_exact_mut(3).zip(&d.landmarks) {
+            o.copy_from_slice(&[p.x, p.y, p.z]);
+        }
+        if !confidence.is_null() {
+            let c = unsafe { std::slice::from_raw_parts_mut(confidence, count) };
+            c.copy_from_slice(&d.confidence);
+        }
         Ok(())
     })
 }

@@ -21,6 +21,7 @@
 //!    template where the scan has no data, and the inner-lip boundary
 //!    matched to the scan's mouth curve.
 
+pub mod detect;
 pub mod nicp;
 pub mod template;
 
@@ -265,6 +266,17 @@ pub enum RegisterError {
     Diverged { stage: usize },
     #[error("the registration was cancelled")]
     Cancelled,
+    #[error(
+        "no face found in the scan: at best {:.0}% of the scan lies on the template in any pose (its landmarks would place it)",
+        100.0 * score
+    )]
+    NoFace { score: f64 },
+    #[error(
+        "the template fits the scan equally well in two places far apart ({:.0}% and {:.0}% of the scan on it): it holds two faces, or nothing the search can tell for one; give its landmarks",
+        100.0 * score,
+        100.0 * second
+    )]
+    SeveralFaces { score: f64, second: f64 },
     #[error("{0}")]
     Invalid(String),
 }

@@ -9,7 +9,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 struct Row {
     index: usize,
     scan: PathBuf,
-    landmarks: PathBuf,
+    /// None: an empty column, the landmarks are detected.
+    landmarks: Option<PathBuf>,
     identity: String,
     expression: String,
 }
@@ -40,7 +41,7 @@ fn read_rows(path: &Path) -> Result<Vec<Row>> {
         .map(|(index, (_, f))| Row {
             index,
             scan: base.join(&f[0]),
-            landmarks: base.join(&f[1]),
+            landmarks: (!f[1].trim().is_empty()).then(|| base.join(&f[1])),
             identity: f[2].clone(),
             expression: f[3].clone(),
         })
@@ -143,7 +144,7 @@ pub fn run(
                     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                         super::register(
                             &row.scan,
-                            &row.landmarks,
+                            row.landmarks.as_deref(),
                             &mesh,
                             None,
                             None,

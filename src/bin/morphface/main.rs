@@ -142,8 +142,10 @@ enum Command {
     Register {
         #[arg(long)]
         scan: PathBuf,
+        /// Without it, the face, its units, pose and landmarks are found in
+        /// the scan itself (see `morphface landmarks`).
         #[arg(long)]
-        scan_landmarks: PathBuf,
+        scan_landmarks: Option<PathBuf>,
         #[arg(long)]
         out: PathBuf,
         #[arg(long, requires = "template_landmarks")]
@@ -315,6 +317,30 @@ enum Command {
     ///
     /// Example: morphface repair scan.ply scan_repaired.ply --json
     Repair { input: PathBuf, output: PathBuf },
+    /// Finds the face in a scan (any frame, orientation and unit) and writes
+    /// its 68 iBUG landmarks in the scan's frame and units, one `x y z` per
+    /// line, `nan nan nan` where the scan does not show one; the report has
+    /// a confidence per landmark. With --check, flags the landmarks of a
+    /// file (placed by hand, say) farther than --check-distance from the
+    /// detected ones.
+    ///
+    /// Example: morphface landmarks --scan S.ply --out S_landmarks.txt --json
+    Landmarks {
+        #[arg(long)]
+        scan: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// The shape prior fitted to find the landmarks: `auto`, `none` or a file, as for `register`.
+        #[arg(long, default_value = "auto")]
+        prior: String,
+        /// Landmarks to check against the detected ones.
+        #[arg(long)]
+        check: Option<PathBuf>,
+        /// Distance beyond which a checked landmark is flagged, in the
+        /// scan's units (default: a tenth of the detected inter-ocular distance).
+        #[arg(long)]
+        check_distance: Option<f64>,
+    },
     /// Moves a scan into the template's frame and units by the similarity
     /// from its landmarks (robust to wrong ones), writing the moved scan and
     /// its landmarks; prints the transform, the scale (units) and the flagged landmarks.
@@ -585,7 +611,7 @@ fn main() -> ExitCode {
             scan_resolution,
         } => register(
             &scan,
-            &scan_landmarks,
+            scan_landmarks.as_deref(),
             &out,
             template.as_deref(),
             template_landmarks.as_deref(),
@@ -701,6 +727,13 @@ fn main() -> ExitCode {
             out,
         } => emit(json, model::caricature(&m, &mesh, factor, &out)),
         Command::Repair { input, output } => repair_command(&input, &output, json),
+        Command::Landmarks {
+            scan,
+            out,
+            prior,
+            check,
+            check_distance,
+        } => landmarks_command(&scan, &out, &prior, check.as_deref(), check_distance, json),
         Command::Align {
             scan,
             scan_landmarks,
@@ -713,7 +746,7 @@ fn main() -> ExitCode {
             report,
         } => register(
             &scan,
-            &scan_landmarks,
+            Some(&scan_landmarks),
             &out,
             None,
             None,
@@ -1348,7 +1381,7 @@ fn load_prior(
 #[allow(clippy::too_many_arguments)]
 fn register(
     scan_path: &Path,
-    scan_landmarks: &Path,
+    scan_landmarks: Option<&Path>,
     out: &Path,
     template: Option<&Path>,
     template_landmarks: Option<&Path>,
@@ -1359,6 +1392,7 @@ fn register(
     scan_resolution: Option<&str>,
     output: Output,
 ) -> Result<()> {
+    use morphface::register::detect::{DetectionOptions, detect_landmarks};
     use morphface::register::{Method, RegistrationOptions, Template, register_with_prior};
     let scan_resolution = match scan_resolution {
         None => RegistrationOptions::default().scan_resolution,
@@ -1384,7 +1418,18 @@ fn register(
     let prior = load_prior(prior, &template)?;
     let mut scan = load(scan_path)?;
     let repair = morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
-    let points = read_scan_landmarks(scan_landmarks, template.landmarks.len())?;
+    let detection = match scan_landmarks {
+        Some(_) => None,
+        None => Some(
+            detect_landmarks(&template, prior.as_ref(), &scan, &DetectionOptions::default())
+                .map_err(|e| format!("landmark detection failed: {e}"))?,
+        ),
+    };
+    let points = match (scan_landmarks, &detection) {
+        (Some(path), _) => read_scan_landmarks(path, template.landmarks.len())?,
+        (None, Some(d)) => d.fitted_landmarks.clone(),
+        (None, None) => unreachable!("detected when not given"),
+    };
     let options = RegistrationOptions {
         method,
         scan_resolution,
@@ -1419,6 +1464,9 @@ fn register(
         timings: &'a morphface::register::Timings,
         iterations: &'a [morphface::register::IterationLog],
         used_prior: bool,
+        /// `given` (the scan's landmark file) or `detected` (see `detection`).
+        landmarks: &'static str,
+        detection: Option<&'a morphface::register::detect::Detection>,
     }
     let rep = Report {
         scan: scan_path.display().to_string(),
@@ -1434,6 +1482,8 @@ fn register(
         timings: &r.timings,
         iterations: &r.log,
         used_prior: prior.is_some(),
+        landmarks: if detection.is_some() { "detected" } else { "given" },
+        detection: detection.as_ref(),
     };
     let json = serde_json::to_string_pretty(&rep).map_err(|e| e.to_string())?;
     if let Some(path) = report {
@@ -1638,6 +1688,94 @@ fn repair_command(input: &Path, output: &Path, json: bool) -> Result<()> {
     } else {
         eprintln!("repaired {} -> {}: {text}", input.display(), output.display());
     }
+    Ok(())
+}
+
+fn landmarks_command(
+    scan_path: &Path,
+    out: &Path,
+    prior: &str,
+    check: Option<&Path>,
+    check_distance: Option<f64>,
+    json: bool,
+) -> Result<()> {
+    use morphface::register::detect::{DetectionOptions, detect_landmarks};
+    if let Some(d) = check_distance {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(format!("--check-distance must be a positive distance, got {d}"));
+        }
+    }
+    let template = morphface::register::Template::default_ict().map_err(|e| e.to_string())?;
+    let prior = load_prior(prior, &template)?;
+    let checked = check
+        .map(|path| read_scan_landmarks(path, template.landmarks.len()))
+        .transpose()?;
+    let mut scan = load(scan_path)?;
+    morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
+    let d = detect_landmarks(&template, prior.as_ref(), &scan, &DetectionOptions::default())
+        .map_err(|e| format!("landmark detection failed: {e}"))?;
+    io::landmarks::write_landmarks_text(out, &d.landmarks).map_err(|e| e.to_string())?;
+    let iod = morphface::model::ict::inter_ocular_distance(&d.fitted_landmarks);
+    // Each checked landmark's distance to the detected one (None where either is missing).
+    let distances: Vec<Option<f64>> = checked
+        .iter()
+        .flat_map(|c| c.iter().zip(&d.landmarks))
+        .map(|(p, q)| {
+            let e = (p - q).norm();
+            e.is_finite().then_some(e)
+        })
+        .collect();
+    let limit = check_distance.unwrap_or(0.1 * iod);
+    let flagged: Vec<usize> = (0..distances.len())
+        .filter(|&i| distances[i].is_some_and(|e| e > limit))
+        .collect();
+    #[derive(Serialize)]
+    struct LandmarksReport<'a> {
+        scan: String,
+        landmarks_shown: usize,
+        inter_ocular_distance: f64,
+        detection: &'a morphface::register::detect::Detection,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        check: Option<CheckReport<'a>>,
+    }
+    #[derive(Serialize)]
+    struct CheckReport<'a> {
+        limit: f64,
+        distances: &'a [Option<f64>],
+        flagged: &'a [usize],
+    }
+    let report = LandmarksReport {
+        scan: scan_path.display().to_string(),
+        landmarks_shown: d.landmarks.iter().filter(|p| p.x.is_finite()).count(),
+        inter_ocular_distance: iod,
+        detection: &d,
+        check: checked.as_ref().map(|_| CheckReport {
+            limit,
+            distances: &distances,
+            flagged: &flagged,
+        }),
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
+    }
+    eprintln!(
+        "found the face in {} (score {:.2}, runner-up {:.2}, scale {:.4} scan units per cm): {} of {} landmarks shown -> {}{}",
+        scan_path.display(),
+        d.score,
+        d.runner_up_score,
+        d.scale,
+        report.landmarks_shown,
+        d.landmarks.len(),
+        out.display(),
+        if checked.is_some() {
+            format!(
+                "; {} checked landmarks farther than {limit:.4}: {flagged:?}",
+                flagged.len()
+            )
+        } else {
+            String::new()
+        }
+    );
     Ok(())
 }
 

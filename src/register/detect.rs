@@ -1,0 +1,659 @@
+//! Finding the face in a scan without landmarks: its units, its pose and
+//! the template's landmarks on it.
+//!
+//! 1. **Units**: the template is scaled by the power of ten that brings its
+//!    extent nearest the scan's (a scan in mm, cm or m), or by the extent
+//!    ratio itself when no power of ten is near (unknown units).
+//! 2. **Pose**: a global search over rotations. The template's face (its
+//!    front, within about an inter-ocular distance of the nose tip) is
+//!    turned to look along directions spread over the sphere, at several
+//!    roll angles, with its nose tip on the scan's most forward point in
+//!    that direction. Each start is refined by point-to-plane ICP on a
+//!    subsample of the scan and scored by the fraction of face points with
+//!    a scan point close by whose normal agrees. The best starts are
+//!    refined further, the scale with them.
+//! 3. **Shape**: the shape prior (when there is one) fitted from that pose,
+//!    without landmarks.
+//! 4. **Landmarks**: the fitted face's landmark vertices; one the scan does
+//!    not show (farther from it than a fraction of the IOD) is NaN.
+//!
+//! A scan in which no start covers enough of the face is refused
+//! ([`RegisterError::NoFace`]), and so is one where two far-apart poses
+//! score alike ([`RegisterError::SeveralFaces`]): a confident wrong
+//! registration is worse than none.
+
+use super::{RegisterError, Template, prior_frame};
+use crate::mesh::TriMesh;
+use crate::mesh::geometry::{NormalWeighting, vertex_normals};
+use crate::model::prior::{FitTarget, PriorFitOptions, ShapePrior, fit_prior};
+use crate::rigid::Similarity;
+use crate::spatial::{PointIndex, SurfaceIndex};
+use nalgebra::{Point3, Rotation3, SMatrix, SVector, Unit, Vector3};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Settings of [`detect_landmarks`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DetectionOptions {
+    /// Directions the face may look along, spread evenly over the sphere.
+    pub directions: usize,
+    /// Roll angles about each direction.
+    pub rolls: usize,
+    /// Every start is refined by `coarse_iterations` of ICP on
+    /// `coarse_points` scan points (a subsample); the best `coarse_kept`
+    /// by `search_iterations` more on `search_points`.
+    pub coarse_points: usize,
+    pub coarse_iterations: usize,
+    pub coarse_kept: usize,
+    pub search_points: usize,
+    pub search_iterations: usize,
+    /// The best this many distinct poses are refined further, with scale,
+    /// on `refine_points` scan points.
+    pub refine_candidates: usize,
+    pub refine_points: usize,
+    pub refine_iterations: usize,
+    /// Distance at which a scan point stops counting as on the template,
+    /// as a fraction of the template's inter-ocular distance.
+    pub tolerance_iod: f64,
+    /// A face needs at least this score (the scan's share on the template).
+    pub min_score: f64,
+    /// Relative standard deviation of a head's size about the template's,
+    /// in the candidates' ranking when the scan's unit is a power of ten of
+    /// the template's (a guess from its extent; none for other units).
+    pub size_sd: f64,
+    /// A second pose more than an IOD from the best that scores this
+    /// fraction of the best, on scan points of which more than
+    /// `second_face_new` the best pose leaves off the template, is a second face.
+    pub second_face_ratio: f64,
+    pub second_face_new: f64,
+    /// A pose more than an IOD from the best that scores this fraction of
+    /// the best, on any scan points, makes the face ambiguous (facebench's
+    /// faces in any pose: at most 0.92).
+    pub ambiguous_ratio: f64,
+    /// A landmark farther than this from the scan (fraction of the IOD) is not shown.
+    pub shown_distance_iod: f64,
+}
+
+impl Default for DetectionOptions {
+    fn default() -> Self {
+        DetectionOptions {
+            directions: 48,
+            rolls: 8,
+            coarse_points: 150,
+            coarse_iterations: 4,
+            coarse_kept: 96,
+            search_points: 400,
+            search_iterations: 8,
+            refine_candidates: 8,
+            refine_points: 2000,
+            refine_iterations: 20,
+            tolerance_iod: 0.08,
+            min_score: 0.2,
+            size_sd: 0.2,
+            second_face_ratio: 0.5,
+            second_face_new: 0.6,
+            ambiguous_ratio: 0.97,
+            shown_distance_iod: 0.08,
+        }
+    }
+}
+
+/// What [`detect_landmarks`] found.
+#[derive(Clone, Debug, Serialize)]
+pub struct Detection {
+    /// One point per template landmark, in the scan's frame and units; NaN
+    /// where the scan does not show it (or the template has no such vertex).
+    #[serde(skip)]
+    pub landmarks: Vec<Point3<f64>>,
+    /// The same, the hidden ones included: the fitted face's guess of them.
+    #[serde(skip)]
+    pub fitted_landmarks: Vec<Point3<f64>>,
+    /// Per landmark in [0, 1]: the pose's score, lowered by the landmark's
+    /// distance from the scan (0 where it is NaN).
+    pub confidence: Vec<f64>,
+    /// Takes the template's frame to the scan's.
+    #[serde(skip)]
+    pub pose: Similarity,
+    /// Scan units per template unit: the units guess, and the fitted scale.
+    pub scale_guess: f64,
+    pub scale: f64,
+    /// The scan's share on the template at the best pose (a kernel of the
+    /// distances, in [0, 1]), and at the best pose at least an IOD away
+    /// from it (0 when none).
+    pub score: f64,
+    pub runner_up_score: f64,
+    /// Starts searched.
+    pub starts: usize,
+    /// Whether the landmarks come from a fitted prior or the rigidly placed template.
+    pub prior_fitted: bool,
+    pub seconds: f64,
+}
+
+/// A pose hypothesis and its score.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    pose: Similarity,
+    score: f64,
+    /// The score weighted by the size prior, which orders the final poses.
+    rank: f64,
+}
+
+/// Points spread evenly over the unit sphere (Fibonacci lattice).
+fn sphere_directions(count: usize) -> Vec<Vector3<f64>> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..count)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / count as f64;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let phi = golden * i as f64;
+            Vector3::new(r * phi.cos(), r * phi.sin(), z)
+        })
+        .collect()
+}
+
+/// The rotation turning `from` onto `to` (both unit), including the antipodal case.
+fn rotation_onto(from: &Vector3<f64>, to: &Vector3<f64>) -> Rotation3<f64> {
+    Rotation3::rotation_between(from, to).unwrap_or_else(|| {
+        let axis = if from.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        let axis = Unit::new_normalize(from.cross(&axis));
+        Rotation3::from_axis_angle(&axis, std::f64::consts::PI)
+    })
+}
+
+/// Scan points with their normals (a subsample of the scan's vertices).
+struct ScanPoints {
+    points: Vec<Point3<f64>>,
+    normals: Vec<Vector3<f64>>,
+}
+
+impl ScanPoints {
+    fn every(&self, count: usize) -> ScanPoints {
+        let stride = self.points.len().div_ceil(count).max(1);
+        ScanPoints {
+            points: self.points.iter().step_by(stride).copied().collect(),
+            normals: self.normals.iter().step_by(stride).copied().collect(),
+        }
+    }
+}
+
+/// The template's surface in its own frame: the scan is moved onto it, so
+/// that what the scan shows, face or back of the head, is what is matched
+/// (a scan may show the face from behind or barely at all), and scan parts
+/// the template lacks (shoulders, hair, hands) count the same against
+/// every pose.
+struct TemplateSurface {
+    index: PointIndex,
+    normals: Vec<Vector3<f64>>,
+}
+
+impl TemplateSurface {
+    /// Scores a pose `q` (scan to template frame) in [0, 1]: the mean over
+    /// scan points of `1 − (d / tolerance)²` for the distance `d` to the
+    /// template (0 beyond the tolerance, or where the normals disagree in
+    /// either orientation: the scan's winding is unknown).
+    fn score(&self, q: &Similarity, scan: &ScanPoints, tolerance: f64) -> f64 {
+        let total: f64 = scan
+            .points
+            .iter()
+            .zip(&scan.normals)
+            .map(|(p, m)| {
+                let (j, d) = self.index.nearest(&q.apply(p));
+                if d <= tolerance && q.apply_vector(m).dot(&self.normals[j as usize]).abs() > 0.7 {
+                    1.0 - (d / tolerance).powi(2)
+                } else {
+                    0.0
+                }
+            })
+            .sum();
+        total / scan.points.len() as f64
+    }
+
+    /// Which scan points a pose puts on the template (the score's support).
+    fn explained(&self, q: &Similarity, scan: &ScanPoints, tolerance: f64) -> Vec<bool> {
+        scan.points
+            .iter()
+            .zip(&scan.normals)
+            .map(|(p, m)| {
+                let (j, d) = self.index.nearest(&q.apply(p));
+                d <= tolerance && q.apply_vector(m).dot(&self.normals[j as usize]).abs() > 0.7
+            })
+            .collect()
+    }
+
+    /// Point-to-plane ICP of the scan points onto the template from `q`:
+    /// pairs within a distance that shrinks from `far` to `near`, with
+    /// agreeing normals; the scale is updated too, within `scale_bounds`,
+    /// when they are given.
+    fn refine(
+        &self,
+        mut q: Similarity,
+        scan: &ScanPoints,
+        iterations: usize,
+        far: f64,
+        near: f64,
+        scale_bounds: Option<(f64, f64)>,
+    ) -> Similarity {
+        let template = self.index.points();
+        for it in 0..iterations {
+            let s = if iterations > 1 {
+                it as f64 / (iterations - 1) as f64
+            } else {
+                1.0
+            };
+            let limit = far * (near / far).powf(s);
+            let moved: Vec<Point3<f64>> = scan.points.iter().map(|p| q.apply(p)).collect();
+            // Unknowns: rotation (small angles), translation and a relative
+            // scale change about the pairs' centre, lengths in `near` units so
+            // that the system is equally well scaled in any unit.
+            let pairs: Vec<(usize, u32)> = moved
+                .iter()
+                .zip(&scan.normals)
+                .enumerate()
+                .filter_map(|(i, (p, m))| {
+                    let (j, d) = self.index.nearest(p);
+                    (d <= limit && q.apply_vector(m).dot(&self.normals[j as usize]).abs() >= 0.5).then_some((i, j))
+                })
+                .collect();
+            if pairs.len() < 12 {
+                break;
+            }
+            let centre = pairs.iter().map(|&(i, _)| moved[i].coords).sum::<Vector3<f64>>() / pairs.len() as f64;
+            let mut a = SMatrix::<f64, 7, 7>::zeros();
+            let mut b = SVector::<f64, 7>::zeros();
+            for &(i, j) in &pairs {
+                let n = self.normals[j as usize];
+                let r = (moved[i].coords - centre) / near;
+                let residual = (moved[i] - template[j as usize]).dot(&n) / near;
+                let rn = r.cross(&n);
+                let jac = SVector::<f64, 7>::from_column_slice(&[rn.x, rn.y, rn.z, n.x, n.y, n.z, r.dot(&n)]);
+                a += jac * jac.transpose();
+                b -= jac * residual;
+            }
+            // Damping keeps the step sane where the pairs leave a direction
+            // free (a flat patch); without scale bounds δ is pinned.
+            let trace = a.trace() / 7.0;
+            for k in 0..7 {
+                a[(k, k)] += 1e-6 * trace;
+            }
+            if scale_bounds.is_none() {
+                a[(6, 6)] += 1e6 * trace.max(1.0);
+            }
+            let Some(x) = a.cholesky().map(|c| c.solve(&b)) else {
+                break;
+            };
+            let rotation = Rotation3::new(Vector3::new(x[0], x[1], x[2]));
+            let scale = match scale_bounds {
+                Some((lo, hi)) => (q.scale * (1.0 + x[6])).clamp(lo, hi) / q.scale,
+                None => 1.0,
+            };
+            // p ↦ centre + scale R (p − centre) + t
+            let step = Similarity {
+                scale,
+                rotation,
+                translation: centre - rotation * centre * scale + Vector3::new(x[3], x[4], x[5]) * near,
+            };
+            q = step.then_after(&q);
+        }
+        q
+    }
+}
+
+/// Finds the face in `scan` (any frame, orientation and unit) and returns
+/// the template's landmarks on it, in the template's landmark order. With a
+/// `prior` (on the template's topology) the landmarks are read off the prior
+/// fitted to the scan; without one, off the rigidly placed template.
+pub fn detect_landmarks(
+    template: &Template,
+    prior: Option<&ShapePrior>,
+    scan: &TriMesh,
+    options: &DetectionOptions,
+) -> Result<Detection, RegisterError> {
+    let t_start = Instant::now();
+    scan.validate().map_err(RegisterError::Scan)?;
+    template.mesh.validate().map_err(RegisterError::Template)?;
+    if options.directions == 0
+        || options.rolls == 0
+        || options.coarse_kept == 0
+        || options.refine_candidates == 0
+        || options
+            .coarse_points
+            .min(options.search_points)
+            .min(options.refine_points)
+            < 12
+    {
+        return Err(RegisterError::Invalid(
+            "detection needs at least one direction, roll and candidate, and 12 scan points per stage".into(),
+        ));
+    }
+    for (what, v) in [
+        ("min_score", options.min_score),
+        ("size_sd", options.size_sd),
+        ("second_face_ratio", options.second_face_ratio),
+        ("second_face_new", options.second_face_new),
+        ("ambiguous_ratio", options.ambiguous_ratio),
+        ("shown_distance_iod", options.shown_distance_iod),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(RegisterError::Invalid(format!(
+                "{what} must be positive and finite, got {v}"
+            )));
+        }
+    }
+    let tpos = &template.mesh.positions;
+    let landmark = |l: usize| {
+        template
+            .landmarks
+            .get(l)
+            .filter(|&&v| v != u32::MAX)
+            .map(|&v| tpos[v as usize])
+    };
+    let (Some(nose), Some(_), Some(_)) = (landmark(30), landmark(36), landmark(45)) else {
+        return Err(RegisterError::Invalid(
+            "landmark detection needs the template's nose tip (30) and outer eye corners (36, 45)".into(),
+        ));
+    };
+    let iod_t = crate::model::ict::inter_ocular_distance(&template.landmark_points(tpos));
+    if !(iod_t.is_finite() && iod_t > 0.0) {
+        return Err(RegisterError::Invalid("the template's eye landmarks coincide".into()));
+    }
+    let tnormals = vertex_normals(&template.mesh, NormalWeighting::Angle);
+    // The face's forward direction: the mean normal within an IOD of the nose tip.
+    let forward = (0..tpos.len())
+        .filter(|&i| (tpos[i] - nose).norm() < iod_t)
+        .map(|i| tnormals[i])
+        .sum::<Vector3<f64>>()
+        .try_normalize(0.0)
+        .ok_or_else(|| RegisterError::Invalid("the template's face has no forward direction".into()))?;
+    let surface = TemplateSurface {
+        index: PointIndex::new(tpos).map_err(RegisterError::Template)?,
+        normals: tnormals,
+    };
+
+    // The scan's points with normals.
+    let snormals = vertex_normals(scan, NormalWeighting::Angle);
+    let usable: Vec<usize> = (0..scan.vertex_count())
+        .filter(|&i| snormals[i] != Vector3::zeros())
+        .collect();
+    if usable.len() < 12 {
+        return Err(RegisterError::NoFace { score: 0.0 });
+    }
+    let all = ScanPoints {
+        points: usable.iter().map(|&i| scan.positions[i]).collect(),
+        normals: usable.iter().map(|&i| snormals[i]).collect(),
+    };
+    let search_scan = all.every(options.search_points);
+    let coarse_scan = all.every(options.coarse_points);
+    let refine_scan = all.every(options.refine_points);
+
+    // 1. Units from the extents (bounding-box diagonals).
+    let diagonal = |pts: &[Point3<f64>]| {
+        let (lo, hi) = pts.iter().fold((pts[0], pts[0]), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+        (hi - lo).norm()
+    };
+    let ratio = diagonal(&all.points) / diagonal(tpos);
+    if !(ratio.is_finite() && ratio > 0.0) {
+        return Err(RegisterError::NoFace { score: 0.0 });
+    }
+    // Faces differ in size by about ±20 %; an extent ratio, by more (a
+    // face crop, a scan with shoulders). A guess whose refined scale ends
+    // on a bound was the wrong unit: the next one in that direction is tried.
+    // Scans show less than the template's whole head more often than more
+    // (facebench: 0.3 to 1.2 of its extent), hence the 0.8.
+    let nominal = (ratio / 0.8).log10();
+    let decade = nominal.round();
+    let snapped = (nominal - decade).abs() < 0.3;
+    let (first_guess, spread, step) = if snapped {
+        (10f64.powf(decade), 1.25, 10.0)
+    } else {
+        (ratio, 1.6, 2.5)
+    };
+
+    // 2. The global search, for one scale guess: the refined poses, best first.
+    let scan_centre = all.points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / all.points.len() as f64;
+    let template_centre = tpos.iter().map(|p| p.coords).sum::<Vector3<f64>>() / tpos.len() as f64;
+    let tolerance = options.tolerance_iod * iod_t;
+    // The nose tip of a pose, in the scan's frame.
+    let nose_of = |c: &Candidate| c.pose.inverse().apply(&nose);
+    let directions = sphere_directions(options.directions);
+    let search = |scale_guess: f64| -> Vec<Candidate> {
+        let starts: Vec<Similarity> = directions
+            .iter()
+            .flat_map(|&d| {
+                // The nose on the scan's most forward point along d (past the
+                // top half-percent, which spikes may hold).
+                let mut along: Vec<f64> = search_scan.points.iter().map(|p| p.coords.dot(&d)).collect();
+                let k = (((along.len() as f64) * 0.995) as usize).min(along.len() - 1);
+                let (_, &mut h, _) = along.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+                let tip = search_scan
+                    .points
+                    .iter()
+                    .min_by(|a, b| (a.coords.dot(&d) - h).abs().total_cmp(&(b.coords.dot(&d) - h).abs()))
+                    .copied()
+                    .unwrap_or(Point3::from(scan_centre));
+                let turn = rotation_onto(&forward, &d);
+                (0..options.rolls).flat_map(move |r| {
+                    let roll = Rotation3::from_axis_angle(
+                        &Unit::new_normalize(d),
+                        2.0 * std::f64::consts::PI * r as f64 / options.rolls as f64,
+                    );
+                    let rotation = roll * turn;
+                    // Template to scan: nose on the tip, or centre on centre.
+                    [
+                        tip.coords - rotation * nose.coords * scale_guess,
+                        scan_centre - rotation * template_centre * scale_guess,
+                    ]
+                    .map(|translation| {
+                        Similarity {
+                            scale: scale_guess,
+                            rotation,
+                            translation,
+                        }
+                        .inverse()
+                    })
+                })
+            })
+            .collect();
+        // Coarse to fine: every start a few iterations on a sparse sample
+        // (most starts are far off, and far queries are the costly ones),
+        // the best of them more on a denser one.
+        let run = |starts: &[Similarity], scan: &ScanPoints, iterations: usize| -> Vec<Candidate> {
+            let mut c: Vec<Candidate> = crate::parallel::install(|| {
+                starts
+                    .par_iter()
+                    .map(|start| {
+                        let pose = surface.refine(*start, scan, iterations, 0.5 * iod_t, 0.1 * iod_t, None);
+                        let score = surface.score(&pose, scan, tolerance);
+                        Candidate {
+                            pose,
+                            score,
+                            rank: score,
+                        }
+                    })
+                    .collect()
+            });
+            c.sort_by(|a, b| b.score.total_cmp(&a.score));
+            c
+        };
+        let coarse = run(&starts, &coarse_scan, options.coarse_iterations);
+        let kept: Vec<Similarity> = coarse.iter().take(options.coarse_kept).map(|c| c.pose).collect();
+        let candidates = run(&kept, &search_scan, options.search_iterations);
+        // The best distinct poses (a start converging onto another's pose adds nothing).
+        let iod_scan = iod_t * scale_guess;
+        let mut distinct: Vec<Candidate> = Vec::new();
+        for c in &candidates {
+            let same = |o: &Candidate| {
+                (nose_of(o) - nose_of(c)).norm() < 0.2 * iod_scan
+                    && crate::rigid::rotation_angle_deg(&(o.pose.rotation * c.pose.rotation.inverse())) < 15.0
+            };
+            if !distinct.iter().any(same) {
+                distinct.push(*c);
+            }
+            if distinct.len() >= options.refine_candidates {
+                break;
+            }
+        }
+        // The pose q takes the scan to the template's frame: its scale is the inverse.
+        let q_bounds = (1.0 / (scale_guess * spread), spread / scale_guess);
+        let mut refined: Vec<Candidate> = crate::parallel::install(|| {
+            distinct
+                .par_iter()
+                .map(|c| {
+                    let pose = surface.refine(
+                        c.pose,
+                        &refine_scan,
+                        options.refine_iterations,
+                        0.15 * iod_t,
+                        0.04 * iod_t,
+                        Some(q_bounds),
+                    );
+                    let score = surface.score(&pose, &refine_scan, tolerance);
+                    Candidate {
+                        pose,
+                        score,
+                        rank: score,
+                    }
+                })
+                .collect()
+        });
+        // Ranked with a prior on the head's size when the unit is known: the
+        // score alone favours a larger template, which covers more of the
+        // scan (hair, the neck) at the price of sliding the face.
+        if snapped {
+            for c in &mut refined {
+                let log_size = (1.0 / (c.pose.scale * scale_guess)).ln();
+                c.rank = c.score * (-0.5 * (log_size / options.size_sd).powi(2)).exp();
+            }
+        }
+        refined.sort_by(|a, b| b.rank.total_cmp(&a.rank));
+        refined
+    };
+    // +1 / −1: the best pose's scale ended on the upper / lower bound.
+    let saturation = |refined: &[Candidate], guess: f64| {
+        let fitted = 1.0 / refined[0].pose.scale;
+        if fitted >= 0.99 * spread * guess {
+            1
+        } else if fitted <= 1.01 * guess / spread {
+            -1
+        } else {
+            0
+        }
+    };
+    let mut scale_guess = first_guess;
+    let mut refined = search(scale_guess);
+    let mut starts = options.directions * options.rolls * 2;
+    let direction = saturation(&refined, scale_guess);
+    if direction != 0 {
+        let next = if direction > 0 {
+            scale_guess * step
+        } else {
+            scale_guess / step
+        };
+        let again = search(next);
+        starts *= 2;
+        // The other unit, unless its fit points back to the first.
+        if saturation(&again, next) != -direction {
+            scale_guess = next;
+            refined = again;
+        }
+    }
+    let iod_scan = iod_t * scale_guess;
+    let best = refined[0];
+    if best.score < options.min_score {
+        return Err(RegisterError::NoFace { score: best.score });
+    }
+    // A second face explains scan points the best pose leaves unexplained;
+    // another pose of the same face (a partial scan can be ambiguous)
+    // explains mostly the same ones.
+    let on_best = surface.explained(&best.pose, &refine_scan, tolerance);
+    // And a surface that fits as well in two far-apart poses (a sheet, a
+    // sphere) is nothing the search can tell for a face.
+    let mut runner_up = 0.0;
+    for c in refined
+        .iter()
+        .skip(1)
+        .filter(|c| (nose_of(c) - nose_of(&best)).norm() > iod_scan)
+    {
+        runner_up = f64::max(runner_up, c.score);
+        let on_this = surface.explained(&c.pose, &refine_scan, tolerance);
+        let count = on_this.iter().filter(|&&x| x).count();
+        let new = on_this.iter().zip(&on_best).filter(|&(&x, &b)| x && !b).count();
+        let second_face =
+            c.rank >= options.second_face_ratio * best.rank && new as f64 > options.second_face_new * count as f64;
+        if second_face || c.rank >= options.ambiguous_ratio * best.rank {
+            return Err(RegisterError::SeveralFaces {
+                score: best.score,
+                second: c.score,
+            });
+        }
+    }
+    let pose = best.pose.inverse();
+
+    // 3. The shape: the prior fitted from the pose, without landmarks.
+    let scan_surface = SurfaceIndex::new(scan).map_err(RegisterError::Scan)?;
+    let edge =
+        crate::mesh::geometry::mean_edge_length(&template.mesh, &crate::mesh::topology::Edges::new(&template.mesh))
+            * pose.scale;
+    let face: Vec<Point3<f64>> = match prior {
+        Some(prior) => {
+            if prior.mean.len() != tpos.len() {
+                return Err(RegisterError::Invalid(format!(
+                    "the prior has {} vertices, the template {}",
+                    prior.mean.len(),
+                    tpos.len()
+                )));
+            }
+            let none = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); template.landmarks.len()];
+            let target = FitTarget {
+                scan: &scan_surface,
+                landmarks: &none,
+                edge,
+            };
+            let prior_to_scan = pose.then_after(&prior_frame(prior, tpos)?);
+            fit_prior(
+                prior,
+                &template.mesh.triangles,
+                &template.landmarks,
+                &target,
+                &prior_to_scan,
+                &PriorFitOptions::default(),
+            )
+            .positions
+        }
+        None => tpos.iter().map(|p| pose.apply(p)).collect(),
+    };
+
+    // 4. The landmarks, and whether the scan shows them.
+    let shown = options.shown_distance_iod * iod_t * pose.scale;
+    let mut landmarks = Vec::with_capacity(template.landmarks.len());
+    let mut fitted = Vec::with_capacity(template.landmarks.len());
+    let mut confidence = Vec::with_capacity(template.landmarks.len());
+    for &v in &template.landmarks {
+        let nan = Point3::new(f64::NAN, f64::NAN, f64::NAN);
+        let p = if v == u32::MAX { nan } else { face[v as usize] };
+        fitted.push(p);
+        match scan_surface.closest_point_within(&p, shown).map(|h| h.distance) {
+            Some(d) if p.x.is_finite() => {
+                landmarks.push(p);
+                confidence.push(best.score * (1.0 - d / shown));
+            }
+            _ => {
+                landmarks.push(nan);
+                confidence.push(0.0);
+            }
+        }
+    }
+    Ok(Detection {
+        landmarks,
+        fitted_landmarks: fitted,
+        confidence,
+        pose,
+        scale_guess,
+        scale: pose.scale,
+        score: best.score,
+        runner_up_score: runner_up,
+        starts,
+        prior_fitted: prior.is_some(),
+        seconds: t_start.elapsed().as_secs_f64(),
+    })
+}

@@ -1,0 +1,144 @@
+//! Registration without landmarks: the face, its units and pose found in
+//! simulated scans in any orientation, and scans without one face refused.
+
+mod common;
+
+use morphface::TriMesh;
+use morphface::model::ict::{Expression, IctModel};
+use morphface::model::prior::ShapePrior;
+use morphface::register::detect::{DetectionOptions, detect_landmarks};
+use morphface::register::{RegisterError, RegistrationOptions, Template, register_with_prior};
+use morphface::synth::{ScanSpec, SimulatedScan, Unit, simulate};
+use nalgebra::{Point3, Vector3};
+
+fn scan(seed: u64, rotation_deg: [f64; 3], unit: Unit, expression: Expression) -> SimulatedScan {
+    let model = IctModel::load(common::ict_npz()).unwrap();
+    simulate(
+        &model,
+        &ScanSpec {
+            identity: morphface::synth::seeded_identity(seed, 100),
+            expression,
+            rotation_deg,
+            translation_mm: [40.0, -120.0, 700.0],
+            unit,
+            views_deg: vec![-35.0, 35.0],
+            detail_mm: 1.5,
+            seed,
+            ..Default::default()
+        },
+    )
+}
+
+/// Far from upright, in three units: the detected landmarks lie near the
+/// true landmark vertices, and the registration from them is about as good
+/// as the one from annotated landmarks.
+#[test]
+fn detects_and_registers_faces_in_any_pose() {
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    for (seed, rotation, unit, expression) in [
+        (11, [150.0, 30.0, -60.0], Unit::Millimetres, Expression::Happy),
+        (12, [-80.0, 0.0, 120.0], Unit::Metres, Expression::Neutral),
+        (13, [20.0, 170.0, 10.0], Unit::Centimetres, Expression::Surprise),
+    ] {
+        let s = scan(seed, rotation, unit, expression);
+        let per_mm = unit.per_mm();
+        let d = detect_landmarks(&template, Some(&prior), &s.scan, &DetectionOptions::default()).unwrap();
+        let errors: Vec<f64> = template
+            .landmarks
+            .iter()
+            .zip(&d.landmarks)
+            .filter(|(_, p)| p.x.is_finite())
+            .map(|(&v, p)| (p - s.truth[v as usize]).norm() / per_mm)
+            .collect();
+        let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+        println!(
+            "seed {seed}: {} landmarks shown, mean error {mean:.2} mm, score {:.2} (runner-up {:.2}), scale {:.4} (guess {:.4}), {:.2} s",
+            errors.len(),
+            d.score,
+            d.runner_up_score,
+            d.scale,
+            d.scale_guess,
+            d.seconds
+        );
+        assert!(errors.len() >= 30, "seed {seed}: only {} landmarks shown", errors.len());
+        assert!(mean < 4.0, "seed {seed}: detected landmarks {mean:.2} mm off");
+        // Scan units per template centimetre.
+        let true_scale = 10.0 * per_mm;
+        assert!(
+            (d.scale / true_scale - 1.0).abs() < 0.25,
+            "seed {seed}: scale {} for {true_scale}",
+            d.scale
+        );
+        assert!(d.confidence.iter().all(|c| (0.0..=1.0).contains(c)));
+
+        let options = RegistrationOptions::default();
+        let visible_error = |mesh: &TriMesh| {
+            let e: Vec<f64> = (0..s.truth.len())
+                .filter(|&i| s.visible[i])
+                .map(|i| (mesh.positions[i] - s.truth[i]).norm() / per_mm)
+                .collect();
+            e.iter().sum::<f64>() / e.len() as f64
+        };
+        let free = register_with_prior(&template, Some(&prior), &s.scan, &d.fitted_landmarks, &options).unwrap();
+        let given = register_with_prior(&template, Some(&prior), &s.scan, &s.landmarks, &options).unwrap();
+        let (free, given) = (visible_error(&free.mesh), visible_error(&given.mesh));
+        println!("seed {seed}: visible error {free:.3} mm without landmarks, {given:.3} mm with");
+        // Without landmarks nothing holds the face's parts in place along the
+        // surface but the prior: worse, but far from a wrong pose's centimetres.
+        assert!(
+            free < 2.5 && free < 2.5 * given,
+            "seed {seed}: {free:.3} against {given:.3} mm"
+        );
+    }
+}
+
+/// Something that is not one face is refused, not registered confidently wrong.
+#[test]
+fn scans_without_one_face_are_refused() {
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let options = DetectionOptions::default();
+    // A gently curved sheet of head size, in mm.
+    let k = 80;
+    let positions: Vec<Point3<f64>> = (0..k * k)
+        .map(|i| {
+            let (x, y) = ((i % k) as f64 * 3.0, (i / k) as f64 * 3.0);
+            Point3::new(x, y, 0.002 * (x - 120.0).powi(2))
+        })
+        .collect();
+    let triangles: Vec<[u32; 3]> = (0..(k - 1) * (k - 1))
+        .flat_map(|c| {
+            let (i, j) = ((c % (k - 1)) as u32, (c / (k - 1)) as u32);
+            let v = |a: u32, b: u32| b * k as u32 + a;
+            [
+                [v(i, j), v(i + 1, j), v(i + 1, j + 1)],
+                [v(i, j), v(i + 1, j + 1), v(i, j + 1)],
+            ]
+        })
+        .collect();
+    let sheet = TriMesh::new(positions, triangles);
+    let e = detect_landmarks(&template, Some(&prior), &sheet, &options).unwrap_err();
+    assert!(
+        matches!(e, RegisterError::NoFace { .. } | RegisterError::SeveralFaces { .. }),
+        "{e}"
+    );
+    // The same face twice, side by side.
+    let s = scan(14, [0.0, 20.0, 0.0], Unit::Millimetres, Expression::Neutral);
+    let n = s.scan.vertex_count() as u32;
+    let mut positions = s.scan.positions.clone();
+    positions.extend(s.scan.positions.iter().map(|p| p + Vector3::new(400.0, 0.0, 0.0)));
+    let mut triangles = s.scan.triangles.clone();
+    triangles.extend(s.scan.triangles.iter().map(|t| t.map(|v| v + n)));
+    let two = TriMesh::new(positions, triangles);
+    let e = detect_landmarks(&template, Some(&prior), &two, &options).unwrap_err();
+    assert!(matches!(e, RegisterError::SeveralFaces { .. }), "{e}");
+    assert!(e.to_string().contains("two places"), "{e}");
+    // Options out of range are named.
+    let bad = DetectionOptions {
+        min_score: f64::NAN,
+        ..Default::default()
+    };
+    let e = detect_landmarks(&template, Some(&prior), &s.scan, &bad).unwrap_err();
+    assert!(e.to_string().contains("min_score"), "{e}");
+}
