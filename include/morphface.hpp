@@ -406,7 +406,8 @@ private:
     mf_registration* h_ = nullptr;
 };
 
-/** Registers `templ` onto `scan` given the scan's landmarks in the template's order. */
+/** Registers `templ` onto `scan` given the scan's landmarks in the template's order; with
+    none (an empty vector) they are found in the scan first (see `mf_detect_landmarks`). */
 inline Registration register_scan(const Template& templ, const Mesh& scan, const std::vector<Point>& landmarks,
                                   const mf_registration_options* options = nullptr) {
     mf_registration* r = nullptr;
