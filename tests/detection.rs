@@ -141,4 +141,10 @@ fn scans_without_one_face_are_refused() {
     };
     let e = detect_landmarks(&template, Some(&prior), &s.scan, &bad).unwrap_err();
     assert!(e.to_string().contains("min_score"), "{e}");
+    let bad = DetectionOptions {
+        tolerance_iod: -0.1,
+        ..Default::default()
+    };
+    let e = detect_landmarks(&template, Some(&prior), &s.scan, &bad).unwrap_err();
+    assert!(e.to_string().contains("tolerance_iod"), "{e}");
 }

@@ -188,23 +188,24 @@ struct TemplateSurface {
 }
 
 impl TemplateSurface {
-    /// Scores a pose `q` (scan to template frame) in [0, 1]: the mean over
-    /// scan points of `1 − (d / tolerance)²` for the distance `d` to the
-    /// template (0 beyond the tolerance, or where the normals disagree in
-    /// either orientation: the scan's winding is unknown).
+    /// The distance of scan point `p` (normal `m`) to the template under
+    /// pose `q` (scan to template frame), when it lies on it: within
+    /// `tolerance` and with normals that agree in either orientation (the
+    /// scan's winding is unknown).
+    fn on_template(&self, q: &Similarity, p: &Point3<f64>, m: &Vector3<f64>, tolerance: f64) -> Option<f64> {
+        let (j, d) = self.index.nearest(&q.apply(p));
+        (d <= tolerance && q.apply_vector(m).dot(&self.normals[j as usize]).abs() > 0.7).then_some(d)
+    }
+
+    /// Scores a pose `q` in [0, 1]: the mean over scan points of
+    /// `1 − (d / tolerance)²` for those on the template, 0 for the others.
     fn score(&self, q: &Similarity, scan: &ScanPoints, tolerance: f64) -> f64 {
         let total: f64 = scan
             .points
             .iter()
             .zip(&scan.normals)
-            .map(|(p, m)| {
-                let (j, d) = self.index.nearest(&q.apply(p));
-                if d <= tolerance && q.apply_vector(m).dot(&self.normals[j as usize]).abs() > 0.7 {
-                    1.0 - (d / tolerance).powi(2)
-                } else {
-                    0.0
-                }
-            })
+            .filter_map(|(p, m)| self.on_template(q, p, m, tolerance))
+            .map(|d| 1.0 - (d / tolerance).powi(2))
             .sum();
         total / scan.points.len() as f64
     }
@@ -214,10 +215,7 @@ impl TemplateSurface {
         scan.points
             .iter()
             .zip(&scan.normals)
-            .map(|(p, m)| {
-                let (j, d) = self.index.nearest(&q.apply(p));
-                d <= tolerance && q.apply_vector(m).dot(&self.normals[j as usize]).abs() > 0.7
-            })
+            .map(|(p, m)| self.on_template(q, p, m, tolerance).is_some())
             .collect()
     }
 
@@ -327,6 +325,7 @@ pub fn detect_landmarks(
         ));
     }
     for (what, v) in [
+        ("tolerance_iod", options.tolerance_iod),
         ("min_score", options.min_score),
         ("size_sd", options.size_sd),
         ("second_face_ratio", options.second_face_ratio),
