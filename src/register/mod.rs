@@ -122,18 +122,24 @@ impl Schedule {
                 "{name}.iterations_per_stage must be at least 1"
             )));
         }
-        for (what, v) in [
-            ("landmark_weight[0]", self.landmark_weight[0]),
-            ("landmark_weight[1]", self.landmark_weight[1]),
-            ("robust_scale", self.robust_scale),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(RegisterError::Invalid(format!(
-                    "{name}.{what} must be finite and non-negative, got {v}"
-                )));
-            }
-        }
-        Ok(())
+        non_negative(
+            &format!("{name}."),
+            &[
+                ("landmark_weight[0]", self.landmark_weight[0]),
+                ("landmark_weight[1]", self.landmark_weight[1]),
+                ("robust_scale", self.robust_scale),
+            ],
+        )
+    }
+}
+
+/// Checks that each named value is finite and non-negative, naming the first that is not.
+fn non_negative(prefix: &str, values: &[(&str, f64)]) -> Result<(), RegisterError> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        Some((what, v)) => Err(RegisterError::Invalid(format!(
+            "{prefix}{what} must be finite and non-negative, got {v}"
+        ))),
+        None => Ok(()),
     }
 }
 
@@ -201,18 +207,15 @@ impl RegistrationOptions {
     pub fn validate(&self) -> Result<(), RegisterError> {
         self.with_prior.validate("with_prior")?;
         self.without_prior.validate("without_prior")?;
-        for (what, v) in [
-            ("normal_weight", self.normal_weight),
-            ("distance_limit[0]", self.distance_limit[0]),
-            ("distance_limit[1]", self.distance_limit[1]),
-            ("constraint_weight", self.constraint_weight),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(RegisterError::Invalid(format!(
-                    "{what} must be finite and non-negative, got {v}"
-                )));
-            }
-        }
+        non_negative(
+            "",
+            &[
+                ("normal_weight", self.normal_weight),
+                ("distance_limit[0]", self.distance_limit[0]),
+                ("distance_limit[1]", self.distance_limit[1]),
+                ("constraint_weight", self.constraint_weight),
+            ],
+        )?;
         if let Some(k) = self.scan_resolution {
             if !(k.is_finite() && k > 0.0) {
                 return Err(RegisterError::Invalid(format!(
