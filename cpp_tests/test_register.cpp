@@ -166,6 +166,8 @@ TEST(Register, WithoutLandmarks) {
     EXPECT_EQ(mf_detect_landmarks(templ.get(), scan.get(), found.data(), nullptr, lm.size() - 1),
               MF_ERROR_INVALID_ARGUMENT);
     EXPECT_EQ(mf_detect_landmarks(templ.get(), scan.get(), nullptr, nullptr, lm.size()), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_detect_landmarks(nullptr, scan.get(), found.data(), nullptr, lm.size()), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_detect_landmarks(templ.get(), nullptr, found.data(), nullptr, lm.size()), MF_ERROR_NULL_ARGUMENT);
 
     // An empty landmark view registers from the detected landmarks, exactly as
     // `morphface register` without --scan-landmarks does.

@@ -389,9 +389,7 @@ pub unsafe extern "C" fn mf_detect_landmarks(
     boundary(|| {
         let t = unsafe { reference(template, "template") }?;
         let s = &unsafe { reference(scan, "scan") }?.mesh;
-        if points.is_null() {
-            return Err(FfiError::new(super::status::MF_ERROR_NULL_ARGUMENT, "points is NULL"));
-        }
+        let points = out_ptr(points, "points")?;
         if count != t.template.landmarks.len() {
             return Err(FfiError::invalid(format!(
                 "count is {count}, but the template has {} landmarks",
