@@ -4,14 +4,22 @@
 #                       target_link_libraries(app PRIVATE MorphFace::morphface)   # or ::morphface_static
 # It also works through add_subdirectory(morphface), which defines the same targets.
 cmake_minimum_required(VERSION 3.16)
-project(MorphFace VERSION 0.1.0 LANGUAGES C CXX
+# The version is Cargo.toml's, the ABI number src/ffi/version.rs's: one source each.
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/Cargo.toml" _cargo_version REGEX "^version = \"[0-9]+\\.[0-9]+\\.[0-9]+\"" LIMIT_COUNT 1)
+string(REGEX REPLACE "^version = \"([0-9.]+)\"" "\\1" _cargo_version "${_cargo_version}")
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/src/ffi/version.rs" _abi REGEX "^pub const MF_ABI_VERSION: u32 = [0-9]+;")
+string(REGEX REPLACE "^pub const MF_ABI_VERSION: u32 = ([0-9]+).*$" "\\1" _abi "${_abi}")
+if(NOT _cargo_version MATCHES "^[0-9]+\\.[0-9]+\\.[0-9]+$" OR NOT _abi MATCHES "^[0-9]+$")
+  message(FATAL_ERROR "cannot read the version from Cargo.toml ('${_cargo_version}') or the ABI number from src/ffi/version.rs ('${_abi}')")
+endif()
+project(MorphFace VERSION ${_cargo_version} LANGUAGES C CXX
         DESCRIPTION "3D morphable models of human faces with expressions")
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 find_package(Threads REQUIRED)
 
-set(MORPHFACE_ABI_VERSION 1)
+set(MORPHFACE_ABI_VERSION ${_abi})
 find_program(CARGO cargo HINTS $ENV{HOME}/.cargo/bin REQUIRED)
 set(MORPHFACE_CARGO_TARGET_DIR "${CMAKE_CURRENT_BINARY_DIR}/cargo" CACHE PATH "cargo --target-dir for the Rust build")
 set(MORPHFACE_CARGO_PROFILE release CACHE STRING "cargo profile (release or dev)")
@@ -20,8 +28,8 @@ if(_profile_dir STREQUAL "dev")
   set(_profile_dir debug)
 endif()
 set(_out "${MORPHFACE_CARGO_TARGET_DIR}/${_profile_dir}")
-set(MORPHFACE_SHARED "${_out}/libmorphface.so")
-set(MORPHFACE_STATIC "${_out}/libmorphface.a")
+set(MORPHFACE_SHARED "${_out}/${CMAKE_SHARED_LIBRARY_PREFIX}morphface${CMAKE_SHARED_LIBRARY_SUFFIX}")
+set(MORPHFACE_STATIC "${_out}/${CMAKE_STATIC_LIBRARY_PREFIX}morphface${CMAKE_STATIC_LIBRARY_SUFFIX}")
 # The libraries a Rust static library needs on the consumer's link line
 # (`cargo rustc -- --print native-static-libs`); stdc++ for meshoptimizer,
 # which the scan resampling compiles in.
@@ -29,7 +37,8 @@ set(MORPHFACE_STATIC_DEPS Threads::Threads dl m rt util stdc++)
 
 # cargo decides itself what is out of date, so the command always runs.
 add_custom_target(morphface_cargo ALL
-  COMMAND "${CARGO}" build --locked --lib --profile ${MORPHFACE_CARGO_PROFILE}
+  # --no-default-features: the library alone, without the CLI's crates.
+  COMMAND "${CARGO}" build --locked --lib --no-default-features --profile ${MORPHFACE_CARGO_PROFILE}
           --manifest-path "${CMAKE_CURRENT_SOURCE_DIR}/Cargo.toml"
           --target-dir "${MORPHFACE_CARGO_TARGET_DIR}"
   # Build-tree executables look the library up by its SONAME.
@@ -65,6 +74,7 @@ install(CODE "execute_process(COMMAND \${CMAKE_COMMAND} -E create_symlink libmor
   \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_LIBDIR}/libmorphface.so\")")
 install(FILES "${MORPHFACE_STATIC}" DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(FILES include/morphface.h include/morphface.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY include/morphface DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 
 set(MORPHFACE_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/MorphFace)
 configure_package_config_file(cmake/MorphFaceConfig.cmake.in

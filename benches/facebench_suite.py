@@ -45,8 +45,10 @@ def register(binary, case_dir, out_dir, extra, landmarks=True):
 
 
 def seconds(rep):
-    """Registration time, landmark detection included."""
-    return rep["timings"]["total"] + (rep.get("detection") or {}).get("seconds", 0.0)
+    """Registration time, landmark detection included (the registration's
+    total holds it since it has a `detection` timing)."""
+    t = rep["timings"]
+    return t["total"] if "detection" in t else t["total"] + (rep.get("detection") or {}).get("seconds", 0.0)
 
 
 def peer_trimesh(python, facebench, case_dir, out_dir, template_dir):

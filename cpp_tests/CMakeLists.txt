@@ -58,13 +58,20 @@ target_link_libraries(test_spatial_references PRIVATE cgal_reference pcl_referen
 morphface_test(test_c_api test_c_api.cpp)
 morphface_test(test_c_api_spatial test_c_api_spatial.cpp)
 morphface_test(test_register test_register.cpp)
-target_compile_definitions(test_register PRIVATE MORPHFACE_CLI="${MORPHFACE_SOURCE_DIR}/target/release/morphface")
+set(MORPHFACE_CLI "${MORPHFACE_SOURCE_DIR}/target/release/morphface" CACHE FILEPATH "the morphface program the tests call")
+target_compile_definitions(test_register PRIVATE MORPHFACE_CLI="${MORPHFACE_CLI}")
 morphface_test(test_model test_model.cpp)
 target_link_libraries(test_model PRIVATE Eigen3::Eigen)
 morphface_test(test_threads test_threads.cpp)
-morphface_test(test_adapters test_adapters.cpp)
+morphface_test(test_adapters test_adapters.cpp test_adapter_headers.cpp)
 target_include_directories(test_adapters PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(test_adapters PRIVATE Eigen3::Eigen opencv_core ${PCL_LIBRARIES})
+
+# Versioned structures as older and newer headers declare them (plain C).
+add_executable(test_abi_versions test_abi_versions.c)
+target_link_libraries(test_abi_versions PRIVATE MorphFace::morphface)
+target_compile_definitions(test_abi_versions PRIVATE MORPHFACE_SOURCE_DIR="${MORPHFACE_SOURCE_DIR}")
+add_test(NAME abi_versions COMMAND test_abi_versions)
 
 # The static library must link with nothing but its declared dependencies.
 add_executable(test_static_link test_static_link.c)

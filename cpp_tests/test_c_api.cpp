@@ -119,7 +119,7 @@ TEST(CApi, NullHandlesAreReported) {
     EXPECT_EQ(mf_mesh_mean_edge_length(m, nullptr), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_mesh_topology(m, nullptr), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_mesh_clone(m, nullptr), MF_ERROR_NULL_ARGUMENT);
-    EXPECT_EQ(mf_repair_options_default(nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_repair_options_init(nullptr, sizeof(mf_repair_options)), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_mesh_counts(m, nullptr, nullptr), MF_OK);  // outputs are optional here
     mf_mesh_destroy(m);
 }
@@ -229,12 +229,12 @@ TEST(CApi, DegenerateTrianglesNeedARepair) {
     EXPECT_NE(last().find("triangle 0"), std::string::npos) << last();
     EXPECT_EQ(mf_mesh_laplacian(m, MF_LAPLACIAN_UNIFORM, nullptr, 0, nullptr, nullptr, 0, &rows, &nnz), MF_OK);
     mf_repair_options o;
-    ASSERT_EQ(mf_repair_options_default(&o), MF_OK);
+    ASSERT_EQ(mf_repair_options_init(&o, sizeof o), MF_OK);
     mf_repair_report r{};
     EXPECT_EQ(mf_mesh_repair(m, &o, &r), MF_ERROR_INVALID_ARGUMENT) << "report.struct_size unset";
     r.struct_size = sizeof r;
     mf_repair_options bad = o;
-    bad.struct_size = 4;
+    bad.struct_size = 2;  // not even struct_size itself: never initialised
     EXPECT_EQ(mf_mesh_repair(m, &bad, &r), MF_ERROR_INVALID_ARGUMENT);
     bad = o;
     bad.merge_distance = std::nan("");
@@ -319,6 +319,60 @@ TEST(CApi, CppWrapperThrowsWithStatusAndMessage) {
     EXPECT_FALSE(static_cast<bool>(b));
     EXPECT_EQ(c.triangle_count(), 2u);
     EXPECT_EQ(a.topology().euler_characteristic, 1);
+}
+
+// The iBUG conventions the CLI uses, through the C ABI: 51 points are 17-67.
+TEST(CApi, LandmarkConventions) {
+    std::vector<double> p51(3 * 51), out(3 * 68, 0.0);
+    for (std::size_t i = 0; i < p51.size(); ++i) p51[i] = static_cast<double>(i);
+    ASSERT_EQ(mf_landmarks_to_68(p51.data(), 51, out.data()), MF_OK);
+    for (int i = 0; i < 3 * 17; ++i) EXPECT_TRUE(std::isnan(out[i])) << i;
+    EXPECT_EQ(out[3 * 17], 0.0);
+    EXPECT_EQ(out[3 * 68 - 1], p51.back());
+    EXPECT_EQ(mf_landmarks_to_68(p51.data(), 50, out.data()), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(last().find("51"), std::string::npos) << last();
+    EXPECT_EQ(mf_landmarks_to_68(nullptr, 51, out.data()), MF_ERROR_NULL_ARGUMENT);
+    // Eyes 36-41 at x = 0 and 42-47 at x = 6.5: IOD 6.5; the jaw's NaNs do not matter.
+    for (int i = 36; i < 48; ++i) {
+        out[3 * i] = i < 42 ? 0.0 : 6.5;
+        out[3 * i + 1] = out[3 * i + 2] = 1.0;
+    }
+    double iod = 0;
+    ASSERT_EQ(mf_landmarks_inter_ocular_distance(out.data(), &iod), MF_OK);
+    EXPECT_DOUBLE_EQ(iod, 6.5);
+    out[3 * 40] = std::nan("");
+    ASSERT_EQ(mf_landmarks_inter_ocular_distance(out.data(), &iod), MF_OK);
+    EXPECT_TRUE(std::isnan(iod));
+    EXPECT_EQ(mf_landmarks_inter_ocular_distance(nullptr, &iod), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_landmarks_inter_ocular_distance(out.data(), nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_landmarks_to_68(p51.data(), 51, nullptr), MF_ERROR_NULL_ARGUMENT);
+}
+
+// Every handle is move-assignable, so `r = register_scan(...)` compiles; the
+// assigned-to handle frees what it held (ASan's leak check runs this file).
+static_assert(std::is_nothrow_move_assignable<morphface::Mesh>::value, "Mesh");
+static_assert(std::is_nothrow_move_assignable<morphface::SurfaceIndex>::value, "SurfaceIndex");
+static_assert(std::is_nothrow_move_assignable<morphface::PointIndex>::value, "PointIndex");
+static_assert(std::is_nothrow_move_assignable<morphface::Template>::value, "Template");
+static_assert(std::is_nothrow_move_assignable<morphface::Registration>::value, "Registration");
+static_assert(std::is_nothrow_move_assignable<morphface::ModelFit>::value, "ModelFit");
+static_assert(std::is_nothrow_move_assignable<morphface::Model>::value, "Model");
+
+TEST(CApi, HandlesMoveAssign) {
+    morphface::Mesh square(morphface::points_view(kSquare, 4), morphface::indices_view(kTris, 2));
+    morphface::SurfaceIndex a(square), b(square);
+    const mf_surface_index* held = b.get();
+    a = std::move(b);  // a's old index is freed, b's moves over
+    EXPECT_EQ(a.get(), held);
+    EXPECT_EQ(b.get(), nullptr);
+    const std::vector<morphface::Point> pts = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+    morphface::PointIndex p(pts), q(pts);
+    p = std::move(q);
+    EXPECT_EQ(q.get(), nullptr);
+    EXPECT_NE(p.get(), nullptr);
+    auto t = morphface::Template::default_ict();
+    t = morphface::Template::default_ict();
+    EXPECT_NE(t.get(), nullptr);
 }
 
 }  // namespace

@@ -127,7 +127,7 @@ TEST(CApiSpatial, SimilarityArguments) {
 TEST_F(Fixture, IcpAndCorrespondenceArguments) {
     mf_similarity t;
     mf_icp_options o;
-    ASSERT_EQ(mf_icp_options_default(&o), MF_OK);
+    ASSERT_EQ(mf_icp_options_init(&o, sizeof o), MF_OK);
     mf_icp_options bad = o;
     bad.metric = 9;
     EXPECT_EQ(mf_icp(pts(), index, &bad, nullptr, &t, nullptr), MF_ERROR_INVALID_ARGUMENT);
@@ -150,7 +150,7 @@ TEST_F(Fixture, IcpAndCorrespondenceArguments) {
     EXPECT_LT(r.rms, 1e-12);
 
     mf_correspondence_rules rules;
-    ASSERT_EQ(mf_correspondence_rules_default(&rules), MF_OK);
+    ASSERT_EQ(mf_correspondence_rules_init(&rules, sizeof rules), MF_OK);
     mf_correspondence_rules wrong = rules;
     wrong.distance_limit_kind = 7;
     double w[4];

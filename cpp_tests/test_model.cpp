@@ -53,7 +53,7 @@ TEST(Model, JointFitEqualsEigenOnTheSameLeastSquares) {
     for (std::uint32_t v = 0; v < info.vertices; v += 3) observed.push_back(v);
 
     mf_fit_options options;
-    ASSERT_EQ(mf_fit_options_default(&options), MF_OK);
+    ASSERT_EQ(mf_fit_options_init(&options, sizeof options), MF_OK);
     options.identity_components = 30;
     options.expression_components = 20;
     options.noise_sd = 0.02;  // cm
@@ -117,7 +117,7 @@ TEST(Model, BuildSaveLoadAndReconstruct) {
     std::vector<const morphface::Mesh*> ptrs;
     for (auto& m : meshes) ptrs.push_back(&m);
     mf_model_build_options options;
-    ASSERT_EQ(mf_model_build_options_default(&options), MF_OK);
+    ASSERT_EQ(mf_model_build_options_init(&options, sizeof options), MF_OK);
     options.identity_components = 9;  // all: the training faces are in the model's span
     options.expression_components = 20;
     auto built = morphface::Model::build(ptrs, ids, exprs, &options);
@@ -177,13 +177,13 @@ TEST(Model, BadInputGetsStatusAndMessage) {
     std::filesystem::remove(garbage);
     const auto model = morphface::Model::import_ict(kIct);
     mf_fit_options options;
-    mf_fit_options_default(&options);
+    mf_fit_options_init(&options, sizeof options);
     options.struct_size = 0;
     mf_fit* fit = nullptr;
     auto mesh = model.instance({});
     EXPECT_EQ(mf_model_fit(model.get(), mesh.get(), nullptr, 0, &options, &fit), MF_ERROR_INVALID_ARGUMENT);
     EXPECT_NE(std::string(mf_last_error_message()).find("struct_size"), std::string::npos);
-    mf_fit_options_default(&options);
+    mf_fit_options_init(&options, sizeof options);
     options.identity_components = -5;
     EXPECT_EQ(mf_model_fit(model.get(), mesh.get(), nullptr, 0, &options, &fit), MF_ERROR_INVALID_ARGUMENT);
     const std::uint32_t bad[] = {1, 2, 99999};
@@ -205,8 +205,8 @@ TEST(Model, BadInputGetsStatusAndMessage) {
     EXPECT_EQ(mf_model_build(ms, id, ex, 1, nullptr, &built), MF_ERROR_INVALID_ARGUMENT);
     EXPECT_NE(std::string(mf_last_error_message()).find("neutral"), std::string::npos);
     // The remaining entry points: NULLs, unset struct sizes, short buffers, bad indices.
-    EXPECT_EQ(mf_model_build_options_default(nullptr), MF_ERROR_NULL_ARGUMENT);
-    EXPECT_EQ(mf_fit_options_default(nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_model_build_options_init(nullptr, sizeof(mf_model_build_options)), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_fit_options_init(nullptr, sizeof(mf_fit_options)), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_model_import_ict(nullptr, 0.5, &m), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_model_import_ict("/nonexistent/ict.npz", 0.5, &m), MF_ERROR_IO);
     EXPECT_EQ(mf_model_import_ict(kIct.c_str(), -1.0, &m), MF_ERROR_INVALID_ARGUMENT);

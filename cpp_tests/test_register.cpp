@@ -52,8 +52,11 @@ TEST(Register, CApiGivesTheSameMeshAsTheRustPath) {
     EXPECT_EQ(count, m.corresponded);
     EXPECT_EQ(mf_registration_vertices(raw, nullptr, nullptr, flags.size()), MF_OK) << "both outputs optional";
     mf_registration_metrics small{};
-    small.struct_size = 4;
+    small.struct_size = 2;  // unset: not even struct_size itself
     EXPECT_EQ(mf_registration_get_metrics(raw, &small), MF_ERROR_INVALID_ARGUMENT);
+    small.struct_size = 4;  // a caller that knows no field yet gets none
+    EXPECT_EQ(mf_registration_get_metrics(raw, &small), MF_OK);
+    EXPECT_EQ(small.iod, 0.0);
     mf_mesh* tm = nullptr;
     std::size_t nl = 0;
     ASSERT_EQ(mf_template_mesh(templ.get(), &tm, &nl), MF_OK);
@@ -90,7 +93,7 @@ TEST(Register, PriorFollowsTheTemplateOrTheOptions) {
     EXPECT_EQ(worst, 0.0) << "the ICT mesh as a template gets the built-in prior";
 
     mf_registration_options o;
-    ASSERT_EQ(mf_registration_options_default(&o), MF_OK);
+    ASSERT_EQ(mf_registration_options_init(&o, sizeof o), MF_OK);
     o.use_prior = 0;
     const auto plain = morphface::register_scan(builtin, scan, lm, &o).mesh().vertices();
     double moved = 0;
@@ -127,7 +130,7 @@ TEST(Register, ProgressAndCancellation) {
     auto scan = morphface::Mesh::load(kScan);
     const auto lm = morphface::load_landmarks(kLandmarks);
     mf_registration_options o;
-    ASSERT_EQ(mf_registration_options_default(&o), MF_OK);
+    ASSERT_EQ(mf_registration_options_init(&o, sizeof o), MF_OK);
     int calls = 0;
     o.progress = cancel_after;
     o.user_data = &calls;
@@ -209,7 +212,7 @@ TEST(Register, BadInput) {
     far.set_vertices(morphface::points_view(v));
     EXPECT_EQ(mf_register(templ.get(), far.get(), morphface::points_view(lm), nullptr, &r), MF_ERROR_NO_OVERLAP);
     mf_registration_options o;
-    ASSERT_EQ(mf_registration_options_default(&o), MF_OK);
+    ASSERT_EQ(mf_registration_options_init(&o, sizeof o), MF_OK);
     o.stiffness_first = 300.0;  // a first stiffness without the last one and the stages
     EXPECT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(lm), &o, &r), MF_ERROR_INVALID_ARGUMENT);
     o = mf_registration_options{};
@@ -226,7 +229,7 @@ TEST(Register, BadInput) {
     EXPECT_EQ(mf_registration_vertices(nullptr, nullptr, nullptr, 0), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_registration_mesh(nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_template_mesh(nullptr, nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
-    EXPECT_EQ(mf_registration_options_default(nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_registration_options_init(nullptr, sizeof(mf_registration_options)), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_template_create_default(nullptr), MF_ERROR_NULL_ARGUMENT);
 }
 

@@ -176,7 +176,7 @@ TEST(Alignment, IcpRecoversAKnownMotionOnARealScanLikePcl) {
     }
     for (int metric : {MF_ICP_POINT_TO_PLANE, MF_ICP_POINT_TO_POINT}) {
         mf_icp_options o;
-        ASSERT_EQ(mf_icp_options_default(&o), MF_OK);
+        ASSERT_EQ(mf_icp_options_init(&o, sizeof o), MF_OK);
         o.metric = metric;
         o.max_iterations = 2000;
         mf_icp_report r{};

@@ -19,6 +19,14 @@
 #include <stdint.h>
 #include <stdlib.h>
 
+/* Marks names kept as deprecated aliases until 1.0. */
+#if defined(__GNUC__) || defined(__clang__)
+#define MF_DEPRECATED(note) __attribute__((deprecated(note)))
+#elif defined(_MSC_VER)
+#define MF_DEPRECATED(note) __declspec(deprecated(note))
+#else
+#define MF_DEPRECATED(note)
+#endif
 
 /**
  * Flags of `mf_mesh_save`.
@@ -106,16 +114,6 @@
  * The library version, patch part.
  */
 #define MF_VERSION_PATCH 0
-
-/**
- * The native file's format version; files with a larger one are refused.
- */
-#define FORMAT_VERSION 1
-
-/**
- * The seven prototypic expressions, as mixes of the ARKit shapes.
- */
-typedef struct Expression Expression;
 
 /**
  * A model fit: coefficients, the reconstructed face, per-vertex posterior
@@ -248,7 +246,7 @@ typedef struct mf_indices_buffer {
 } mf_indices_buffer;
 
 /**
- * Options of `mf_mesh_repair`. Initialise with `mf_repair_options_default`,
+ * Options of `mf_mesh_repair`. Initialise with `mf_repair_options_init`,
  * which also sets `struct_size`, then change fields.
  */
 typedef struct mf_repair_options {
@@ -346,7 +344,7 @@ typedef int32_t mf_laplacian_kind;
 typedef int32_t mf_pca_method;
 
 /**
- * Model building options; initialise with `mf_model_build_options_default`.
+ * Model building options; initialise with `mf_model_build_options_init`.
  */
 typedef struct mf_model_build_options {
   uint32_t struct_size;
@@ -389,7 +387,7 @@ typedef struct mf_model_info {
 } mf_model_info;
 
 /**
- * Fit options; initialise with `mf_fit_options_default`.
+ * Fit options; initialise with `mf_fit_options_init`.
  */
 typedef struct mf_fit_options {
   uint32_t struct_size;
@@ -442,7 +440,7 @@ typedef struct mf_fit_summary {
 typedef int32_t (*mf_progress_fn)(void *user_data, double fraction);
 
 /**
- * Registration options; initialise with `mf_registration_options_default`.
+ * Registration options; initialise with `mf_registration_options_init`.
  */
 typedef struct mf_registration_options {
   uint32_t struct_size;
@@ -544,7 +542,7 @@ typedef struct mf_robust_alignment_report {
 } mf_robust_alignment_report;
 
 /**
- * ICP options; initialise with `mf_icp_options_default`.
+ * ICP options; initialise with `mf_icp_options_init`.
  */
 typedef struct mf_icp_options {
   uint32_t struct_size;
@@ -628,7 +626,7 @@ typedef struct mf_closest_points_out {
 
 /**
  * Correspondence rules, see `mf_find_correspondences`. Initialise with
- * `mf_correspondence_rules_default`.
+ * `mf_correspondence_rules_init`.
  */
 typedef struct mf_correspondence_rules {
   uint32_t struct_size;
@@ -727,25 +725,6 @@ typedef struct mf_correspondence_report {
 #define MF_PCA_RANDOMIZED 2
 
 /**
- * Registration was cancelled by the progress callback.
- */
-#define MF_ERROR_CANCELLED 9
-
-/**
- * No template vertex found a correspondence: the scan does not overlap the
- * aligned template, or the correspondence rules rejected every candidate
- * (the message gives the count per rule).
- */
-#define MF_ERROR_NO_OVERLAP 10
-
-/**
- * The registration diverged (non-finite vertices) or its linear system was
- * singular; the message says which. Also a model fit whose normal
- * equations were singular or whose coefficients were not finite.
- */
-#define MF_ERROR_NOT_CONVERGED 11
-
-/**
  * No closest point (non-finite query, or none within the distance limit).
  */
 #define MF_FEATURE_NONE 0
@@ -814,6 +793,25 @@ typedef struct mf_correspondence_report {
 #define MF_ERROR_UNSUPPORTED 8
 
 /**
+ * Registration was cancelled by the progress callback.
+ */
+#define MF_ERROR_CANCELLED 9
+
+/**
+ * No template vertex found a correspondence: the scan does not overlap the
+ * aligned template, or the correspondence rules rejected every candidate
+ * (the message gives the count per rule).
+ */
+#define MF_ERROR_NO_OVERLAP 10
+
+/**
+ * The registration diverged (non-finite vertices) or its linear system was
+ * singular; the message says which. Also a model fit whose normal
+ * equations were singular or whose coefficients were not finite.
+ */
+#define MF_ERROR_NOT_CONVERGED 11
+
+/**
  * A bug inside the library (a caught panic). The library state is still
  * valid, the call had no effect; please report it with the message.
  */
@@ -856,6 +854,27 @@ extern "C" {
  * `path` NUL-terminated; `xyz` NULL or writable for `3 * capacity` doubles.
  */
 mf_status mf_landmarks_load(const char *path, double *xyz, size_t capacity, size_t *count);
+
+/**
+ * The landmarks in the iBUG 68-point order: `count` 68 (copied) or 51
+ * (iBUG 17-67, as many annotation tools give them: the jaw line 0-16
+ * becomes NaN). `xyz` holds `3 * count` doubles, `out68` receives
+ * `3 * 68`; any other count is `MF_ERROR_INVALID_ARGUMENT`.
+ *
+ * # Safety
+ * `xyz` readable for `3 * count` doubles; `out68` writable for `3 * 68`.
+ */
+mf_status mf_landmarks_to_68(const double *xyz, size_t count, double *out68);
+
+/**
+ * The inter-ocular distance of 68 iBUG landmarks (`3 * 68` doubles):
+ * between the centroids of the eyes (points 36-41 and 42-47), the unit of
+ * the paper's error figures. NaN when one of those points is missing.
+ *
+ * # Safety
+ * `xyz68` readable for `3 * 68` doubles; `out` writable.
+ */
+mf_status mf_landmarks_inter_ocular_distance(const double *xyz68, double *out);
 
 /**
  * Creates a mesh from vertex positions and triangles, copying both. The
@@ -954,12 +973,24 @@ mf_status mf_mesh_get_triangles(const struct mf_mesh *mesh, struct mf_indices_bu
 mf_status mf_mesh_validate(const struct mf_mesh *mesh);
 
 /**
- * Fills `options` with the defaults: no merging; degenerate, duplicate and
- * unreferenced elements removed; non-manifold configurations split.
+ * Initialises `options` (`struct_size`: `sizeof(mf_repair_options)` of
+ * the caller's header) with the defaults: no merging; degenerate,
+ * duplicate and unreferenced elements removed; non-manifold
+ * configurations split.
  *
  * # Safety
- * `options` NULL or writable.
+ * `options` NULL or writable for `struct_size` bytes.
  */
+mf_status mf_repair_options_init(struct mf_repair_options *options, uint32_t struct_size);
+
+/**
+ * Deprecated (until 1.0): `mf_repair_options_init(options, sizeof *options)`,
+ * which works with the caller's size of the structure.
+ *
+ * # Safety
+ * `options` NULL or writable for this version's `sizeof(mf_repair_options)`.
+ */
+MF_DEPRECATED("use mf_repair_options_init(options, sizeof *options)")
 mf_status mf_repair_options_default(struct mf_repair_options *options);
 
 /**
@@ -1097,12 +1128,23 @@ mf_status mf_mesh_laplacian(const struct mf_mesh *mesh,
                             size_t *nnz);
 
 /**
- * Fills `options` with the defaults: 40 + 40 components, automatic method,
+ * Initialises `options` (`struct_size`: `sizeof(mf_model_build_options)` in the caller's header) with the defaults: 40 + 40 components, automatic method,
  * expression origin at the neutral face, no alignment.
  *
  * # Safety
- * `options` writable.
+ * `options` NULL or writable for `struct_size` bytes.
  */
+mf_status mf_model_build_options_init(struct mf_model_build_options *options,
+                                      uint32_t struct_size);
+
+/**
+ * Deprecated (until 1.0): `mf_model_build_options_init(options, sizeof *options)`, which
+ * writes no more than the caller's structure holds.
+ *
+ * # Safety
+ * `options` NULL or writable for this version's `sizeof(mf_model_build_options)`.
+ */
+MF_DEPRECATED("use mf_model_build_options_init(options, sizeof *options)")
 mf_status mf_model_build_options_default(struct mf_model_build_options *options);
 
 /**
@@ -1216,11 +1258,22 @@ mf_status mf_model_random_coefficients(const struct mf_model *model,
                                        size_t expression_count);
 
 /**
- * Fills `options` with the defaults: all components, noise estimated, no pose, not robust, 5 iterations.
+ * Initialises `options` (`struct_size`: `sizeof(mf_fit_options)` in the caller's header) with the defaults: all components, noise estimated, no pose, not robust, 5 iterations.
  *
  * # Safety
- * `options` writable.
+ * `options` NULL or writable for `struct_size` bytes.
  */
+mf_status mf_fit_options_init(struct mf_fit_options *options,
+                              uint32_t struct_size);
+
+/**
+ * Deprecated (until 1.0): `mf_fit_options_init(options, sizeof *options)`, which
+ * writes no more than the caller's structure holds.
+ *
+ * # Safety
+ * `options` NULL or writable for this version's `sizeof(mf_fit_options)`.
+ */
+MF_DEPRECATED("use mf_fit_options_init(options, sizeof *options)")
 mf_status mf_fit_options_default(struct mf_fit_options *options);
 
 /**
@@ -1348,7 +1401,7 @@ mf_status mf_template_mesh(const struct mf_template *template_,
                            size_t *landmarks);
 
 /**
- * Fills `options` with the defaults: prior on, the library's stage schedule for the path
+ * Initialises `options` (`struct_size`: `sizeof(mf_registration_options)` in the caller's header) with the defaults: prior on, the library's stage schedule for the path
  * taken (stiffness, stages, iterations per stage and neck plane 0 or negative; with a
  * prior: stiffness 300 to 3 in 5 stages of 2 iterations, neck plane on; without one:
  * 10000 to 3 in 8 stages of 5 iterations, neck plane off), back-of-head shell on, mouth
@@ -1357,8 +1410,19 @@ mf_status mf_template_mesh(const struct mf_template *template_,
  * (the Rust `RegistrationOptions::scan_resolution`).
  *
  * # Safety
- * `options` writable.
+ * `options` NULL or writable for `struct_size` bytes.
  */
+mf_status mf_registration_options_init(struct mf_registration_options *options,
+                                       uint32_t struct_size);
+
+/**
+ * Deprecated (until 1.0): `mf_registration_options_init(options, sizeof *options)`, which
+ * writes no more than the caller's structure holds.
+ *
+ * # Safety
+ * `options` NULL or writable for this version's `sizeof(mf_registration_options)`.
+ */
+MF_DEPRECATED("use mf_registration_options_init(options, sizeof *options)")
 mf_status mf_registration_options_default(struct mf_registration_options *options);
 
 /**
@@ -1491,12 +1555,23 @@ mf_status mf_similarity_apply(const struct mf_similarity *transform,
                               struct mf_points_buffer out);
 
 /**
- * Fills `options` with the defaults: point-to-plane, no scale, 100
+ * Initialises `options` (`struct_size`: `sizeof(mf_icp_options)` in the caller's header) with the defaults: point-to-plane, no scale, 100
  * iterations, no trimming, no distance limit, tolerance 1e-12.
  *
  * # Safety
- * `options` writable.
+ * `options` NULL or writable for `struct_size` bytes.
  */
+mf_status mf_icp_options_init(struct mf_icp_options *options,
+                              uint32_t struct_size);
+
+/**
+ * Deprecated (until 1.0): `mf_icp_options_init(options, sizeof *options)`, which
+ * writes no more than the caller's structure holds.
+ *
+ * # Safety
+ * `options` NULL or writable for this version's `sizeof(mf_icp_options)`.
+ */
+MF_DEPRECATED("use mf_icp_options_init(options, sizeof *options)")
 mf_status mf_icp_options_default(struct mf_icp_options *options);
 
 /**
@@ -1588,12 +1663,23 @@ mf_status mf_point_index_normals(const struct mf_point_index *index,
                                  struct mf_points_buffer out);
 
 /**
- * Fills `rules` with the defaults: boundary rejection, 60° normal limit,
+ * Initialises `rules` (`struct_size`: `sizeof(mf_correspondence_rules)` in the caller's header) with the defaults: boundary rejection, 60° normal limit,
  * 10 mean edges distance limit, no crossing test, no robust weights.
  *
  * # Safety
- * `rules` writable.
+ * `rules` NULL or writable for `struct_size` bytes.
  */
+mf_status mf_correspondence_rules_init(struct mf_correspondence_rules *rules,
+                                       uint32_t struct_size);
+
+/**
+ * Deprecated (until 1.0): `mf_correspondence_rules_init(rules, sizeof *rules)`, which
+ * writes no more than the caller's structure holds.
+ *
+ * # Safety
+ * `rules` NULL or writable for this version's `sizeof(mf_correspondence_rules)`.
+ */
+MF_DEPRECATED("use mf_correspondence_rules_init(rules, sizeof *rules)")
 mf_status mf_correspondence_rules_default(struct mf_correspondence_rules *rules);
 
 /**

@@ -257,6 +257,13 @@ public:
     SurfaceIndex(const SurfaceIndex&) = delete;
     SurfaceIndex& operator=(const SurfaceIndex&) = delete;
     SurfaceIndex(SurfaceIndex&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    SurfaceIndex& operator=(SurfaceIndex&& o) noexcept {
+        if (this != &o) {
+            mf_surface_index_destroy(h_);
+            h_ = std::exchange(o.h_, nullptr);
+        }
+        return *this;
+    }
     ~SurfaceIndex() { mf_surface_index_destroy(h_); }
     const mf_surface_index* get() const noexcept { return h_; }
 
@@ -298,6 +305,13 @@ public:
     PointIndex(const PointIndex&) = delete;
     PointIndex& operator=(const PointIndex&) = delete;
     PointIndex(PointIndex&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    PointIndex& operator=(PointIndex&& o) noexcept {
+        if (this != &o) {
+            mf_point_index_destroy(h_);
+            h_ = std::exchange(o.h_, nullptr);
+        }
+        return *this;
+    }
     ~PointIndex() { mf_point_index_destroy(h_); }
     const mf_point_index* get() const noexcept { return h_; }
     /** The k nearest points of each query: indices and distances, k per query, closest first. */
@@ -365,6 +379,13 @@ public:
         check(mf_template_create(mesh.get(), landmarks.data(), landmarks.size(), &h_));
     }
     Template(Template&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    Template& operator=(Template&& o) noexcept {
+        if (this != &o) {
+            mf_template_destroy(h_);
+            h_ = std::exchange(o.h_, nullptr);
+        }
+        return *this;
+    }
     Template(const Template&) = delete;
     Template& operator=(const Template&) = delete;
     ~Template() { mf_template_destroy(h_); }
@@ -380,6 +401,13 @@ class Registration {
 public:
     explicit Registration(mf_registration* adopt) noexcept : h_(adopt) {}
     Registration(Registration&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    Registration& operator=(Registration&& o) noexcept {
+        if (this != &o) {
+            mf_registration_destroy(h_);
+            h_ = std::exchange(o.h_, nullptr);
+        }
+        return *this;
+    }
     Registration(const Registration&) = delete;
     Registration& operator=(const Registration&) = delete;
     ~Registration() { mf_registration_destroy(h_); }
@@ -426,6 +454,13 @@ class ModelFit {
 public:
     explicit ModelFit(mf_fit* adopt) noexcept : h_(adopt) {}
     ModelFit(ModelFit&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    ModelFit& operator=(ModelFit&& o) noexcept {
+        if (this != &o) {
+            mf_fit_destroy(h_);
+            h_ = std::exchange(o.h_, nullptr);
+        }
+        return *this;
+    }
     ModelFit(const ModelFit&) = delete;
     ModelFit& operator=(const ModelFit&) = delete;
     ~ModelFit() { mf_fit_destroy(h_); }
@@ -465,6 +500,13 @@ class Model {
 public:
     explicit Model(mf_model* adopt) noexcept : h_(adopt) {}
     Model(Model&& o) noexcept : h_(std::exchange(o.h_, nullptr)) {}
+    Model& operator=(Model&& o) noexcept {
+        if (this != &o) {
+            mf_model_destroy(h_);
+            h_ = std::exchange(o.h_, nullptr);
+        }
+        return *this;
+    }
     Model(const Model&) = delete;
     Model& operator=(const Model&) = delete;
     ~Model() { mf_model_destroy(h_); }
@@ -550,155 +592,17 @@ inline std::vector<Point> load_landmarks(const std::string& path) {
 
 }  // namespace morphface
 
-/* ------------------------------------------------------------------ Eigen */
+/* Adapters (opt in: <morphface/eigen.hpp>, <morphface/opencv.hpp>,
+ * <morphface/pcl.hpp>); included here too when the library came first, as
+ * before those headers existed. */
 #if defined(EIGEN_WORLD_VERSION) && !defined(MORPHFACE_NO_EIGEN)
-namespace morphface {
-/** A view of an N x 3 Eigen matrix (row- or column-major, blocks and maps too). */
-template <typename Derived> mf_points_view points_view(const Eigen::DenseBase<Derived>& m) {
-    using S = typename Derived::Scalar;
-    if (m.cols() != 3) throw Error(MF_ERROR_INVALID_ARGUMENT, "an Eigen points matrix must have 3 columns");
-    return mf_points_view{m.derived().data(), static_cast<std::size_t>(m.rows()),
-                          static_cast<std::size_t>(m.derived().rowStride()) * sizeof(S),
-                          static_cast<std::size_t>(m.derived().colStride()) * sizeof(S), detail::scalar_type<S>()};
-}
-/** A writable view of an N x 3 Eigen matrix. */
-template <typename Derived> mf_points_buffer points_buffer(Eigen::DenseBase<Derived>& m) {
-    using S = typename Derived::Scalar;
-    if (m.cols() != 3) throw Error(MF_ERROR_INVALID_ARGUMENT, "an Eigen points matrix must have 3 columns");
-    return mf_points_buffer{m.derived().data(), static_cast<std::size_t>(m.rows()),
-                            static_cast<std::size_t>(m.derived().rowStride()) * sizeof(S),
-                            static_cast<std::size_t>(m.derived().colStride()) * sizeof(S), detail::scalar_type<S>()};
-}
-/** A view of an F x 3 Eigen matrix of 32-bit indices. */
-template <typename Derived> mf_indices_view indices_view(const Eigen::DenseBase<Derived>& f) {
-    using I = typename Derived::Scalar;
-    if (f.cols() != 3) throw Error(MF_ERROR_INVALID_ARGUMENT, "an Eigen triangle matrix must have 3 columns");
-    return mf_indices_view{f.derived().data(), static_cast<std::size_t>(f.rows()),
-                           static_cast<std::size_t>(f.derived().rowStride()) * sizeof(I),
-                           static_cast<std::size_t>(f.derived().colStride()) * sizeof(I), detail::index_type<I>()};
-}
-using VerticesXd = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
-using TrianglesXi = Eigen::Matrix<std::int32_t, Eigen::Dynamic, 3, Eigen::RowMajor>;
-/** A mesh from Eigen V (N x 3, float or double) and F (F x 3, int32 or uint32). */
-template <typename DV, typename DF> Mesh from_eigen(const Eigen::DenseBase<DV>& V, const Eigen::DenseBase<DF>& F) {
-    return Mesh(points_view(V), indices_view(F));
-}
-inline VerticesXd to_eigen_vertices(const Mesh& mesh) {
-    VerticesXd V(static_cast<Eigen::Index>(mesh.vertex_count()), 3);
-    mesh.get_vertices(points_buffer(V));
-    return V;
-}
-inline TrianglesXi to_eigen_triangles(const Mesh& mesh) {
-    TrianglesXi F(static_cast<Eigen::Index>(mesh.triangle_count()), 3);
-    check(mf_mesh_get_triangles(mesh.get(), mf_indices_buffer{F.data(), static_cast<std::size_t>(F.rows()), 12, 4, MF_INDEX_INT32}));
-    return F;
-}
-}  // namespace morphface
-#if defined(EIGEN_SPARSECORE_MODULE_H)
-namespace morphface {
-/** The Laplacian as an Eigen sparse matrix (same convention as Mesh::laplacian). */
-inline Eigen::SparseMatrix<double, Eigen::RowMajor> to_eigen(const Csr& c) {
-    std::vector<Eigen::Triplet<double>> t;
-    t.reserve(c.values.size());
-    for (std::size_t i = 0; i < c.rows; ++i)
-        for (std::size_t k = c.row_offsets[i]; k < c.row_offsets[i + 1]; ++k)
-            t.emplace_back(static_cast<int>(i), static_cast<int>(c.columns[k]), c.values[k]);
-    Eigen::SparseMatrix<double, Eigen::RowMajor> m(static_cast<Eigen::Index>(c.rows), static_cast<Eigen::Index>(c.rows));
-    m.setFromTriplets(t.begin(), t.end());
-    return m;
-}
-}  // namespace morphface
+#include "morphface/eigen.hpp"
 #endif
-#endif
-
-/* ----------------------------------------------------------------- OpenCV */
 #if defined(CV_VERSION_MAJOR) && !defined(MORPHFACE_NO_OPENCV)
-namespace morphface {
-/** A view of points in a cv::Mat: CV_32FC3/CV_64FC3 (N x 1 or 1 x N), or an
- *  N x 3 single-channel CV_32F/CV_64F matrix. Rows may be padded. */
-inline mf_points_view points_view(const cv::Mat& m) {
-    const int depth = m.depth();
-    if (depth != CV_32F && depth != CV_64F) throw Error(MF_ERROR_INVALID_ARGUMENT, "cv::Mat points must be CV_32F or CV_64F");
-    const mf_scalar_type st = depth == CV_32F ? MF_SCALAR_FLOAT32 : MF_SCALAR_FLOAT64;
-    const std::size_t es = m.elemSize1();
-    if (m.channels() == 3) {
-        if (m.cols == 1) return mf_points_view{m.data, static_cast<std::size_t>(m.rows), m.step[0], es, st};
-        if (m.rows == 1) return mf_points_view{m.data, static_cast<std::size_t>(m.cols), 3 * es, es, st};
-        if (m.isContinuous()) return mf_points_view{m.data, m.total(), 3 * es, es, st};
-    } else if (m.channels() == 1 && m.cols == 3) {
-        return mf_points_view{m.data, static_cast<std::size_t>(m.rows), m.step[0], es, st};
-    }
-    throw Error(MF_ERROR_INVALID_ARGUMENT, "cv::Mat points must be 3-channel N x 1 / 1 x N, or single-channel N x 3");
-}
-/** A view of triangles in an F x 3 CV_32S matrix (or F x 1 CV_32SC3). */
-inline mf_indices_view indices_view(const cv::Mat& f) {
-    if (f.depth() != CV_32S) throw Error(MF_ERROR_INVALID_ARGUMENT, "cv::Mat triangles must be CV_32S");
-    if (f.channels() == 3 && f.cols == 1) return mf_indices_view{f.data, static_cast<std::size_t>(f.rows), f.step[0], 4, MF_INDEX_INT32};
-    if (f.channels() == 1 && f.cols == 3) return mf_indices_view{f.data, static_cast<std::size_t>(f.rows), f.step[0], 4, MF_INDEX_INT32};
-    throw Error(MF_ERROR_INVALID_ARGUMENT, "cv::Mat triangles must be F x 3 CV_32S or F x 1 CV_32SC3");
-}
-inline Mesh from_cv(const cv::Mat& vertices, const cv::Mat& triangles) { return Mesh(points_view(vertices), indices_view(triangles)); }
-/** The vertices as an N x 1 CV_64FC3 matrix. */
-inline cv::Mat to_cv_vertices(const Mesh& mesh) {
-    cv::Mat m(static_cast<int>(mesh.vertex_count()), 1, CV_64FC3);
-    mesh.get_vertices(mf_points_buffer{m.data, mesh.vertex_count(), m.step[0], sizeof(double), MF_SCALAR_FLOAT64});
-    return m;
-}
-}  // namespace morphface
+#include "morphface/opencv.hpp"
 #endif
-
-/* -------------------------------------------------------------------- PCL */
 #if defined(PCL_VERSION) && !defined(MORPHFACE_NO_PCL)
-#include <pcl/PolygonMesh.h>
-#include <pcl/conversions.h>
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
-namespace morphface {
-/** A view of the xyz of a PCL cloud (PointXYZ, PointNormal, PointXYZRGB, ...) in place. */
-template <typename PointT> mf_points_view points_view(const pcl::PointCloud<PointT>& cloud) {
-    return mf_points_view{cloud.empty() ? nullptr : &cloud.points[0].x, cloud.size(), sizeof(PointT), sizeof(float), MF_SCALAR_FLOAT32};
-}
-/** A writable view of the xyz of a PCL cloud (its size must be the vertex count). */
-template <typename PointT> mf_points_buffer points_buffer(pcl::PointCloud<PointT>& cloud) {
-    return mf_points_buffer{cloud.empty() ? nullptr : &cloud.points[0].x, cloud.size(), sizeof(PointT), sizeof(float), MF_SCALAR_FLOAT32};
-}
-/** A mesh from a cloud and PCL polygons (polygons fan-triangulated), reading the cloud in place. */
-template <typename PointT>
-Mesh from_pcl(const pcl::PointCloud<PointT>& cloud, const std::vector<pcl::Vertices>& polygons) {
-    std::vector<std::uint32_t> tris;
-    for (const auto& p : polygons)
-        for (std::size_t k = 1; k + 1 < p.vertices.size(); ++k) {
-            tris.push_back(p.vertices[0]);
-            tris.push_back(p.vertices[k]);
-            tris.push_back(p.vertices[k + 1]);
-        }
-    return Mesh(points_view(cloud), indices_view(tris.empty() ? nullptr : tris.data(), tris.size() / 3));
-}
-/** A mesh from a pcl::PolygonMesh (its cloud must have x, y, z fields). */
-inline Mesh from_pcl(const pcl::PolygonMesh& pm) {
-    pcl::PointCloud<pcl::PointXYZ> cloud;
-    pcl::fromPCLPointCloud2(pm.cloud, cloud);
-    return from_pcl(cloud, pm.polygons);
-}
-/** The vertices as a PCL cloud. */
-inline void to_pcl(const Mesh& mesh, pcl::PointCloud<pcl::PointXYZ>& cloud) {
-    cloud.resize(mesh.vertex_count());
-    mesh.get_vertices(points_buffer(cloud));
-}
-/** The mesh as a pcl::PolygonMesh (PointXYZ cloud, triangles). */
-inline pcl::PolygonMesh to_pcl(const Mesh& mesh) {
-    pcl::PointCloud<pcl::PointXYZ> cloud;
-    to_pcl(mesh, cloud);
-    pcl::PolygonMesh pm;
-    pcl::toPCLPointCloud2(cloud, pm.cloud);
-    for (const auto& t : mesh.triangles()) {
-        pcl::Vertices v;
-        v.vertices.assign(t.begin(), t.end());
-        pm.polygons.push_back(v);
-    }
-    return pm;
-}
-}  // namespace morphface
+#include "morphface/pcl.hpp"
 #endif
 
 #endif /* MORPHFACE_HPP */

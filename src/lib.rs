@@ -6,6 +6,7 @@
 //! PCA models, and the applications built on them, behind a stable C ABI.
 //!
 //! The modules mirror the pipeline:
+//! - [`face`]: the iBUG-68 landmark scheme and the inter-ocular distance;
 //! - [`mesh`]: the triangle mesh type, topology, geometry, Laplacians,
 //!   deformation gradients and repairs;
 //! - [`io`]: mesh and landmark file formats;
@@ -28,6 +29,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod apps;
+pub mod face;
 pub mod ffi;
 pub mod io;
 pub mod linalg;

@@ -5,6 +5,8 @@
 
 mod common;
 
+use common::{prior, template};
+
 use morphface::ffi::mesh::{mf_mesh, mf_mesh_counts, mf_mesh_create, mf_mesh_destroy, mf_mesh_set_vertices};
 use morphface::ffi::status::*;
 use morphface::ffi::views::{MF_INDEX_INT32, MF_INDEX_UINT32, MF_SCALAR_FLOAT64, mf_indices_view, mf_points_view};
@@ -16,8 +18,9 @@ use morphface::mesh::{MeshError, TriMesh};
 use morphface::model::fit::{FitOptions, fit_mesh};
 use morphface::model::ict::IctModel;
 use morphface::model::morphable::{ModelError, MorphableModel};
-use morphface::model::prior::ShapePrior;
-use morphface::register::{RegisterError, Registration, RegistrationOptions, Schedule, Template, register_with_prior};
+use morphface::register::{
+    RegisterError, Registration, RegistrationInput, RegistrationOptions, ScanLandmarks, Schedule,
+};
 use morphface::rigid::RigidError;
 use morphface::synth::{ScanSpec, SimulatedScan, Unit, simulate};
 use nalgebra::{Point3, Vector3};
@@ -30,16 +33,6 @@ use std::sync::OnceLock;
 fn ict() -> &'static IctModel {
     static ICT: OnceLock<IctModel> = OnceLock::new();
     ICT.get_or_init(|| IctModel::load(common::ict_npz()).unwrap())
-}
-
-fn template() -> &'static Template {
-    static T: OnceLock<Template> = OnceLock::new();
-    T.get_or_init(|| Template::default_ict().unwrap())
-}
-
-fn prior() -> &'static ShapePrior {
-    static P: OnceLock<ShapePrior> = OnceLock::new();
-    P.get_or_init(|| ShapePrior::default_ict().unwrap())
 }
 
 fn model() -> &'static MorphableModel {
@@ -70,13 +63,19 @@ fn scan() -> &'static SimulatedScan {
 }
 
 fn register(scan: &TriMesh, landmarks: &[Point3<f64>]) -> Result<Registration, RegisterError> {
-    register_with_prior(
-        template(),
-        Some(prior()),
-        scan,
-        landmarks,
-        &RegistrationOptions::default(),
-    )
+    register_with(scan, landmarks, &RegistrationOptions::default())
+}
+
+/// The built-in template and prior onto `scan` with `options`.
+fn register_with(
+    scan: &TriMesh,
+    landmarks: &[Point3<f64>],
+    options: &RegistrationOptions,
+) -> Result<Registration, RegisterError> {
+    let input = RegistrationInput::new(template(), scan, ScanLandmarks::Given(landmarks))
+        .with_prior(Some(prior()))
+        .with_options(options.clone());
+    morphface::register::register(input)
 }
 
 /// Mean error over the template vertices the scanner saw, in the scan's units.
@@ -511,7 +510,7 @@ fn scan_with_no_overlap() {
     );
 }
 
-const MF_ERROR_NO_OVERLAP_FOR_TEST: i32 = morphface::ffi::register::MF_ERROR_NO_OVERLAP;
+const MF_ERROR_NO_OVERLAP_FOR_TEST: i32 = morphface::ffi::status::MF_ERROR_NO_OVERLAP;
 
 /// The status of the same registration through the C ABI.
 fn c_status_of_registration(scan: &TriMesh, landmarks: &[Point3<f64>]) -> mf_status {
@@ -540,9 +539,7 @@ fn all_correspondences_rejected() {
         distance_limit: [1e-9, 1e-9],
         ..Default::default()
     };
-    let e = register_with_prior(template(), Some(prior()), &s.scan, &s.landmarks, &options)
-        .err()
-        .unwrap();
+    let e = register_with(&s.scan, &s.landmarks, &options).err().unwrap();
     match &e {
         RegisterError::AllCorrespondencesRejected { distance, .. } => assert!(*distance > 0),
         other => panic!("{other}"),
@@ -940,9 +937,7 @@ fn divergence_and_singular_systems_are_reported() {
             ..Default::default()
         },
     ] {
-        let e = register_with_prior(template(), Some(prior()), &s.scan, &s.landmarks, &options)
-            .err()
-            .unwrap();
+        let e = register_with(&s.scan, &s.landmarks, &options).err().unwrap();
         assert!(matches!(e, RegisterError::Invalid(_)), "{e}");
     }
     // ... and extreme but valid ones give finite vertices or a named failure.
@@ -969,7 +964,7 @@ fn divergence_and_singular_systems_are_reported() {
             ..Default::default()
         },
     ] {
-        match register_with_prior(template(), Some(prior()), &s.scan, &s.landmarks, &options) {
+        match register_with(&s.scan, &s.landmarks, &options) {
             Ok(r) => assert!(all_finite(&r.mesh.positions)),
             Err(e @ (RegisterError::Diverged { .. } | RegisterError::Solve(_))) => {
                 assert!(e.to_string().contains("diverged") || e.to_string().contains("singular"))
@@ -1003,8 +998,8 @@ fn results_are_deterministic_for_a_given_input() {
         method: morphface::register::Method::Nicp,
         ..Default::default()
     };
-    let a = register_with_prior(template(), Some(prior()), &s.scan, &s.landmarks, &o).unwrap();
-    let b = register_with_prior(template(), Some(prior()), &s.scan, &s.landmarks, &o).unwrap();
+    let a = register_with(&s.scan, &s.landmarks, &o).unwrap();
+    let b = register_with(&s.scan, &s.landmarks, &o).unwrap();
     assert_eq!(a.mesh.positions, b.mesh.positions, "NICP is not bit-reproducible");
     let face = model().instance(&model().random_coefficients(3)).unwrap();
     let observed: Vec<u32> = (0..face.len() as u32).step_by(3).collect();

@@ -7,7 +7,7 @@ use morphface::TriMesh;
 use morphface::model::ict::{Expression, IctModel};
 use morphface::model::prior::ShapePrior;
 use morphface::register::detect::{DetectionOptions, detect_landmarks};
-use morphface::register::{RegisterError, RegistrationOptions, Template, register_with_prior};
+use morphface::register::{RegisterError, RegistrationInput, RegistrationOptions, ScanLandmarks, Template, register};
 use morphface::synth::{ScanSpec, SimulatedScan, Unit, simulate};
 use nalgebra::{Point3, Vector3};
 
@@ -80,8 +80,19 @@ fn detects_and_registers_faces_in_any_pose() {
                 .collect();
             e.iter().sum::<f64>() / e.len() as f64
         };
-        let free = register_with_prior(&template, Some(&prior), &s.scan, &d.fitted_landmarks, &options).unwrap();
-        let given = register_with_prior(&template, Some(&prior), &s.scan, &s.landmarks, &options).unwrap();
+        let detection = DetectionOptions::default();
+        let free = RegistrationInput::new(&template, &s.scan, ScanLandmarks::Detected(&detection))
+            .with_prior(Some(&prior))
+            .with_options(options.clone());
+        let free = register(free).unwrap();
+        // The registration detects as detect_landmarks does.
+        let found = free.detection.as_ref().expect("detected");
+        assert_eq!(found.fitted_landmarks, d.fitted_landmarks, "seed {seed}");
+        assert_eq!(free.landmarks, d.fitted_landmarks, "seed {seed}");
+        let given = RegistrationInput::new(&template, &s.scan, ScanLandmarks::Given(&s.landmarks))
+            .with_prior(Some(&prior))
+            .with_options(options);
+        let given = register(given).unwrap();
         let (free, given) = (visible_error(&free.mesh), visible_error(&given.mesh));
         println!("seed {seed}: visible error {free:.3} mm without landmarks, {given:.3} mm with");
         // Without landmarks nothing holds the face's parts in place along the

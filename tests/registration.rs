@@ -4,7 +4,7 @@ mod common;
 
 use morphface::model::ict::{Expression, IctModel};
 use morphface::model::prior::ShapePrior;
-use morphface::register::{Method, RegistrationOptions, Template, register_with_prior};
+use morphface::register::{Method, RegistrationInput, RegistrationOptions, ScanLandmarks, Template, register};
 use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
 use nalgebra::Point3;
 
@@ -145,7 +145,10 @@ fn run_suite(options: RegistrationOptions, limit_mm: f64, max_flipped_fraction: 
     let mut worst: f64 = 0.0;
     for case in suite() {
         let s = simulate(&model, &case.spec);
-        let r = register_with_prior(&template, use_prior.then_some(&prior), &s.scan, &s.landmarks, &options).unwrap();
+        let input = RegistrationInput::new(&template, &s.scan, ScanLandmarks::Given(&s.landmarks))
+            .with_prior(use_prior.then_some(&prior))
+            .with_options(options.clone());
+        let r = register(input).unwrap();
         let per_mm = case.spec.unit.per_mm();
         let errs: Vec<f64> = (0..s.truth.len())
             .filter(|&i| s.visible[i])
@@ -241,7 +244,8 @@ fn real_scans_register_with_small_surface_error() {
         // 51 points are iBUG 17-67.
         let mut full = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); 68 - lm.len()];
         full.extend(lm);
-        let r = register_with_prior(&template, Some(&prior), &scan, &full, &RegistrationOptions::default()).unwrap();
+        let input = RegistrationInput::new(&template, &scan, ScanLandmarks::Given(&full)).with_prior(Some(&prior));
+        let r = register(input).unwrap();
         let m = &r.metrics;
         println!(
             "{scan_path}: feature-point error {:.2} % IOD, point-to-surface mean {:.2} % IOD (median {:.4} scan units), {} corresponded, {:.2} s",

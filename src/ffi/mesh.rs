@@ -2,6 +2,7 @@
 //! repair, geometry, topology and Laplacians.
 
 use super::status::{FfiError, MF_ERROR_BUFFER_TOO_SMALL, MF_ERROR_INVALID_MESH, boundary, mf_status};
+use super::versioned::{self, versioned};
 use super::views::{
     mf_indices_buffer, mf_indices_view, mf_points_buffer, mf_points_view, read_points, read_triangles, write_points,
     write_triangles,
@@ -56,7 +57,7 @@ pub const MF_SAVE_ASCII: u32 = 1;
 /// Store PLY positions and normals as 32-bit floats.
 pub const MF_SAVE_FLOAT32: u32 = 2;
 
-/// Options of `mf_mesh_repair`. Initialise with `mf_repair_options_default`,
+/// Options of `mf_mesh_repair`. Initialise with `mf_repair_options_init`,
 /// which also sets `struct_size`, then change fields.
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
@@ -119,23 +120,7 @@ pub struct mf_topology_info {
     pub euler_characteristic: i64,
 }
 
-/// Copies the fields of `value` that fit the caller's `struct_size` into `out`.
-///
-/// # Safety
-/// `out` must point to at least `(*out).struct_size` writable bytes.
-unsafe fn write_versioned<T: Copy>(out: *mut T, value: T, size_field: impl Fn(&T) -> u32) -> Result<(), FfiError> {
-    let caller = size_field(unsafe { &*out }) as usize;
-    if caller < 4 {
-        return Err(FfiError::invalid("struct_size of the output structure is not set"));
-    }
-    let n = caller.min(std::mem::size_of::<T>());
-    // SAFETY: both regions are valid for n bytes; the struct_size field is rewritten with the caller's value.
-    unsafe {
-        std::ptr::copy_nonoverlapping(&value as *const T as *const u8, out as *mut u8, n);
-        (out as *mut u32).write(caller as u32);
-    }
-    Ok(())
-}
+versioned!(mf_repair_options, mf_repair_report, mf_topology_info);
 
 fn normal_weighting(w: mf_normal_weighting) -> Result<NormalWeighting, FfiError> {
     match w {
@@ -339,28 +324,41 @@ pub unsafe extern "C" fn mf_mesh_validate(mesh: *const mf_mesh) -> mf_status {
     boundary(|| Ok(unsafe { reference(mesh, "mesh") }?.mesh.validate()?))
 }
 
-/// Fills `options` with the defaults: no merging; degenerate, duplicate and
-/// unreferenced elements removed; non-manifold configurations split.
+/// The defaults: no merging; degenerate, duplicate and unreferenced
+/// elements removed; non-manifold configurations split.
+fn repair_defaults() -> mf_repair_options {
+    let d = RepairOptions::default();
+    mf_repair_options {
+        struct_size: std::mem::size_of::<mf_repair_options>() as u32,
+        merge_distance: -1.0,
+        remove_degenerate: d.remove_degenerate as i32,
+        remove_duplicates: d.remove_duplicates as i32,
+        split_non_manifold: d.split_non_manifold as i32,
+        remove_unreferenced: d.remove_unreferenced as i32,
+    }
+}
+
+/// Initialises `options` (`struct_size`: `sizeof(mf_repair_options)` of
+/// the caller's header) with the defaults: no merging; degenerate,
+/// duplicate and unreferenced elements removed; non-manifold
+/// configurations split.
 ///
 /// # Safety
-/// `options` NULL or writable.
+/// `options` NULL or writable for `struct_size` bytes.
 #[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_repair_options_init(options: *mut mf_repair_options, struct_size: u32) -> mf_status {
+    boundary(|| unsafe { versioned::init(options, struct_size, repair_defaults()) })
+}
+
+/// Deprecated (until 1.0): `mf_repair_options_init(options, sizeof *options)`,
+/// which works with the caller's size of the structure.
+///
+/// # Safety
+/// `options` NULL or writable for this version's `sizeof(mf_repair_options)`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_repair_options_init(options, sizeof *options)")]
 pub unsafe extern "C" fn mf_repair_options_default(options: *mut mf_repair_options) -> mf_status {
-    boundary(|| {
-        let o = out_ptr(options, "options")?;
-        let d = RepairOptions::default();
-        unsafe {
-            *o = mf_repair_options {
-                struct_size: std::mem::size_of::<mf_repair_options>() as u32,
-                merge_distance: -1.0,
-                remove_degenerate: d.remove_degenerate as i32,
-                remove_duplicates: d.remove_duplicates as i32,
-                split_non_manifold: d.split_non_manifold as i32,
-                remove_unreferenced: d.remove_unreferenced as i32,
-            }
-        };
-        Ok(())
-    })
+    unsafe { mf_repair_options_init(options, std::mem::size_of::<mf_repair_options>() as u32) }
 }
 
 /// Repairs a mesh in place (see `mf_repair_options`); vertices with a
@@ -381,13 +379,7 @@ pub unsafe extern "C" fn mf_mesh_repair(
         let opts = if options.is_null() {
             RepairOptions::default()
         } else {
-            let o = unsafe { *options };
-            if (o.struct_size as usize) < std::mem::size_of::<mf_repair_options>() {
-                return Err(FfiError::invalid(format!(
-                    "options.struct_size is {}; initialise the options with mf_repair_options_default",
-                    o.struct_size
-                )));
-            }
+            let o = unsafe { versioned::read(options, repair_defaults()) }?;
             if o.merge_distance.is_nan() {
                 return Err(FfiError::invalid("options.merge_distance is NaN"));
             }
@@ -418,7 +410,7 @@ pub unsafe extern "C" fn mf_mesh_repair(
                 vertices_added: r.vertices_added,
                 unreferenced_vertices_removed: r.unreferenced_vertices_removed,
             };
-            unsafe { write_versioned(report, value, |r| r.struct_size) }?;
+            unsafe { versioned::write(report, value) }?;
         }
         m.mesh = work;
         Ok(())
@@ -560,7 +552,7 @@ pub unsafe extern "C" fn mf_mesh_topology(mesh: *const mf_mesh, out: *mut mf_top
             components: topology::connected_components(m).count(),
             euler_characteristic: topology::euler_characteristic(m, &edges),
         };
-        unsafe { write_versioned(out, info, |i| i.struct_size) }
+        unsafe { versioned::write(out, info) }
     })
 }
 

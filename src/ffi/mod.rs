@@ -14,7 +14,12 @@
 //!   arrays, then a call with arrays of at least that size.
 //! - Units are those of the data (no rescaling); coordinates are
 //!   right-handed; triangles counter-clockwise around their normal.
-//! - Versioned structures start with `uint32_t struct_size`.
+//! - Versioned structures start with `uint32_t struct_size`, the size the
+//!   caller's header gives them: options are initialised with
+//!   `mf_*_init(&o, sizeof o)`, reports get `r.struct_size = sizeof r`. A
+//!   caller built against an older header (a shorter structure) or a newer
+//!   one (a longer structure whose unknown fields are zero) works with this
+//!   library; see [`versioned`].
 
 pub mod landmarks;
 pub mod mesh;
@@ -24,6 +29,7 @@ pub mod rigid;
 pub mod spatial;
 pub mod status;
 pub mod version;
+pub mod versioned;
 pub mod views;
 
 use status::FfiError;

@@ -2,8 +2,11 @@
 //! fitting and reconstructing.
 
 use super::mesh::{copy_out, mf_mesh};
-use super::register::MF_ERROR_NOT_CONVERGED;
-use super::status::{FfiError, MF_ERROR_INVALID_ARGUMENT, MF_ERROR_UNSUPPORTED, boundary, mf_status};
+
+use super::status::{
+    FfiError, MF_ERROR_INVALID_ARGUMENT, MF_ERROR_NOT_CONVERGED, MF_ERROR_UNSUPPORTED, boundary, mf_status,
+};
+use super::versioned::{self, versioned};
 use super::{c_path, out_ptr, reference};
 use crate::model::build::{BuildOptions, ExpressionOrigin, PcaMethod, TrainingFace, Truncation, build_model};
 use crate::model::fit::{FitOptions, ModelFit, fit_mesh};
@@ -52,7 +55,7 @@ pub const MF_PCA_EXACT: mf_pca_method = 1;
 /// Randomized SVD streaming the faces in blocks.
 pub const MF_PCA_RANDOMIZED: mf_pca_method = 2;
 
-/// Model building options; initialise with `mf_model_build_options_default`.
+/// Model building options; initialise with `mf_model_build_options_init`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 #[allow(non_camel_case_types)]
@@ -74,28 +77,41 @@ pub struct mf_model_build_options {
     pub alignment: i32,
 }
 
-/// Fills `options` with the defaults: 40 + 40 components, automatic method,
+/// The defaults of `mf_model_build_options` (the whole structure of this version).
+fn model_build_options_defaults() -> mf_model_build_options {
+    mf_model_build_options {
+        struct_size: std::mem::size_of::<mf_model_build_options>() as u32,
+        identity_components: 40,
+        expression_components: 40,
+        retained_variance: 0.0,
+        method: MF_PCA_AUTO,
+        expression_centred_at_mean: 0,
+        alignment: 0,
+    }
+}
+
+/// Initialises `options` (`struct_size`: `sizeof(mf_model_build_options)` in the caller's header) with the defaults: 40 + 40 components, automatic method,
 /// expression origin at the neutral face, no alignment.
 ///
 /// # Safety
-/// `options` writable.
+/// `options` NULL or writable for `struct_size` bytes.
 #[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_model_build_options_init(
+    options: *mut mf_model_build_options,
+    struct_size: u32,
+) -> mf_status {
+    boundary(|| unsafe { versioned::init(options, struct_size, model_build_options_defaults()) })
+}
+
+/// Deprecated (until 1.0): `mf_model_build_options_init(options, sizeof *options)`, which
+/// writes no more than the caller's structure holds.
+///
+/// # Safety
+/// `options` NULL or writable for this version's `sizeof(mf_model_build_options)`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_model_build_options_init(options, sizeof *options)")]
 pub unsafe extern "C" fn mf_model_build_options_default(options: *mut mf_model_build_options) -> mf_status {
-    boundary(|| {
-        let o = out_ptr(options, "options")?;
-        unsafe {
-            *o = mf_model_build_options {
-                struct_size: std::mem::size_of::<mf_model_build_options>() as u32,
-                identity_components: 40,
-                expression_components: 40,
-                retained_variance: 0.0,
-                method: MF_PCA_AUTO,
-                expression_centred_at_mean: 0,
-                alignment: 0,
-            }
-        };
-        Ok(())
-    })
+    unsafe { mf_model_build_options_init(options, std::mem::size_of::<mf_model_build_options>() as u32) }
 }
 
 fn new_model(out: *mut *mut mf_model, model: MorphableModel) {
@@ -154,12 +170,7 @@ pub unsafe extern "C" fn mf_model_build(
         }
         let mut opts = BuildOptions::default();
         if !options.is_null() {
-            let o = unsafe { *options };
-            if (o.struct_size as usize) < std::mem::size_of::<mf_model_build_options>() {
-                return Err(FfiError::invalid(
-                    "options.struct_size is not set; use mf_model_build_options_default",
-                ));
-            }
+            let o = unsafe { versioned::read(options, model_build_options_defaults()) }?;
             let truncation = |k: u32| {
                 if o.retained_variance > 0.0 {
                     Truncation::Variance(o.retained_variance)
@@ -318,21 +329,15 @@ pub unsafe extern "C" fn mf_model_get_info(model: *const mf_model, out: *mut mf_
     boundary(|| {
         let m = &unsafe { reference(model, "model") }?.model;
         let out = out_ptr(out, "out")?;
-        let size = unsafe { (*out).struct_size };
-        if (size as usize) < std::mem::size_of::<mf_model_info>() {
-            return Err(FfiError::invalid("out.struct_size is not sizeof(mf_model_info)"));
-        }
-        unsafe {
-            *out = mf_model_info {
-                struct_size: size,
-                vertices: m.vertex_count(),
-                triangles: m.triangles.len(),
-                identity_components: m.identity.components(),
-                expression_components: m.expression.components(),
-                landmarks: m.landmarks.len(),
-            }
+        let info = mf_model_info {
+            struct_size: 0,
+            vertices: m.vertex_count(),
+            triangles: m.triangles.len(),
+            identity_components: m.identity.components(),
+            expression_components: m.expression.components(),
+            landmarks: m.landmarks.len(),
         };
-        Ok(())
+        unsafe { versioned::write(out, info) }
     })
 }
 
@@ -463,7 +468,7 @@ pub unsafe extern "C" fn mf_model_random_coefficients(
     })
 }
 
-/// Fit options; initialise with `mf_fit_options_default`.
+/// Fit options; initialise with `mf_fit_options_init`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 #[allow(non_camel_case_types)]
@@ -482,27 +487,37 @@ pub struct mf_fit_options {
     pub iterations: u32,
 }
 
-/// Fills `options` with the defaults: all components, noise estimated, no pose, not robust, 5 iterations.
+/// The defaults of `mf_fit_options` (the whole structure of this version).
+fn fit_options_defaults() -> mf_fit_options {
+    mf_fit_options {
+        struct_size: std::mem::size_of::<mf_fit_options>() as u32,
+        identity_components: -1,
+        expression_components: -1,
+        noise_sd: 0.0,
+        rigid: 0,
+        robust: 0,
+        iterations: 5,
+    }
+}
+
+/// Initialises `options` (`struct_size`: `sizeof(mf_fit_options)` in the caller's header) with the defaults: all components, noise estimated, no pose, not robust, 5 iterations.
 ///
 /// # Safety
-/// `options` writable.
+/// `options` NULL or writable for `struct_size` bytes.
 #[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_fit_options_init(options: *mut mf_fit_options, struct_size: u32) -> mf_status {
+    boundary(|| unsafe { versioned::init(options, struct_size, fit_options_defaults()) })
+}
+
+/// Deprecated (until 1.0): `mf_fit_options_init(options, sizeof *options)`, which
+/// writes no more than the caller's structure holds.
+///
+/// # Safety
+/// `options` NULL or writable for this version's `sizeof(mf_fit_options)`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_fit_options_init(options, sizeof *options)")]
 pub unsafe extern "C" fn mf_fit_options_default(options: *mut mf_fit_options) -> mf_status {
-    boundary(|| {
-        let o = out_ptr(options, "options")?;
-        unsafe {
-            *o = mf_fit_options {
-                struct_size: std::mem::size_of::<mf_fit_options>() as u32,
-                identity_components: -1,
-                expression_components: -1,
-                noise_sd: 0.0,
-                rigid: 0,
-                robust: 0,
-                iterations: 5,
-            }
-        };
-        Ok(())
-    })
+    unsafe { mf_fit_options_init(options, std::mem::size_of::<mf_fit_options>() as u32) }
 }
 
 fn fit_options(options: *const mf_fit_options) -> Result<FitOptions, FfiError> {
@@ -510,12 +525,7 @@ fn fit_options(options: *const mf_fit_options) -> Result<FitOptions, FfiError> {
     if options.is_null() {
         return Ok(f);
     }
-    let o = unsafe { *options };
-    if (o.struct_size as usize) < std::mem::size_of::<mf_fit_options>() {
-        return Err(FfiError::invalid(
-            "options.struct_size is not set; use mf_fit_options_default",
-        ));
-    }
+    let o = unsafe { versioned::read(options, fit_options_defaults()) }?;
     let count = |k: i32, name: &str| -> Result<Option<usize>, FfiError> {
         match k {
             -1 => Ok(None),
@@ -712,6 +722,8 @@ pub struct mf_fit_summary {
     pub pose: [f64; 16],
 }
 
+versioned!(mf_model_build_options, mf_model_info, mf_fit_options, mf_fit_summary);
+
 /// The fit's residual, noise level and pose.
 ///
 /// # Safety
@@ -721,10 +733,6 @@ pub unsafe extern "C" fn mf_fit_get_summary(fit: *const mf_fit, out: *mut mf_fit
     boundary(|| {
         let f = &unsafe { reference(fit, "fit") }?.fit;
         let out = out_ptr(out, "out")?;
-        let size = unsafe { (*out).struct_size };
-        if (size as usize) < std::mem::size_of::<mf_fit_summary>() {
-            return Err(FfiError::invalid("out.struct_size is not sizeof(mf_fit_summary)"));
-        }
         let m = f.pose.to_matrix();
         let mut pose = [0.0; 16];
         for r in 0..4 {
@@ -732,14 +740,12 @@ pub unsafe extern "C" fn mf_fit_get_summary(fit: *const mf_fit, out: *mut mf_fit
                 pose[4 * r + c] = m[(r, c)];
             }
         }
-        unsafe {
-            *out = mf_fit_summary {
-                struct_size: size,
-                rms_residual: f.rms_residual,
-                noise_sd: f.noise_sd,
-                pose,
-            }
+        let summary = mf_fit_summary {
+            struct_size: 0,
+            rms_residual: f.rms_residual,
+            noise_sd: f.noise_sd,
+            pose,
         };
-        Ok(())
+        unsafe { versioned::write(out, summary) }
     })
 }

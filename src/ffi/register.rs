@@ -2,24 +2,19 @@
 
 use super::mesh::mf_mesh;
 use super::model::mf_model;
-use super::status::{FfiError, MF_ERROR_BUFFER_TOO_SMALL, boundary, mf_status};
+use super::status::{
+    FfiError, MF_ERROR_BUFFER_TOO_SMALL, MF_ERROR_CANCELLED, MF_ERROR_NO_OVERLAP, MF_ERROR_NOT_CONVERGED, boundary,
+    mf_status,
+};
+use super::versioned::{self, versioned};
 use super::views::{mf_points_view, read_points};
 use super::{out_ptr, reference};
 use crate::model::prior::ShapePrior;
 use crate::register::detect::{DetectionOptions, detect_landmarks};
-use crate::register::{RegisterError, Registration, RegistrationOptions, Template, register_with_progress};
+use crate::register::{
+    RegisterError, Registration, RegistrationInput, RegistrationOptions, ScanLandmarks, Template, register,
+};
 use std::ffi::c_void;
-
-/// Registration was cancelled by the progress callback.
-pub const MF_ERROR_CANCELLED: mf_status = 9;
-/// No template vertex found a correspondence: the scan does not overlap the
-/// aligned template, or the correspondence rules rejected every candidate
-/// (the message gives the count per rule).
-pub const MF_ERROR_NO_OVERLAP: mf_status = 10;
-/// The registration diverged (non-finite vertices) or its linear system was
-/// singular; the message says which. Also a model fit whose normal
-/// equations were singular or whose coefficients were not finite.
-pub const MF_ERROR_NOT_CONVERGED: mf_status = 11;
 
 /// A registration template: mesh, landmark vertices, regions (neck, back of
 /// the head, mouth and eye loops, found automatically) and optionally a
@@ -42,7 +37,7 @@ pub struct mf_registration {
 #[allow(non_camel_case_types)]
 pub type mf_progress_fn = Option<unsafe extern "C" fn(user_data: *mut c_void, fraction: f64) -> i32>;
 
-/// Registration options; initialise with `mf_registration_options_default`.
+/// Registration options; initialise with `mf_registration_options_init`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 #[allow(non_camel_case_types)]
@@ -98,6 +93,8 @@ pub struct mf_registration_metrics {
     pub seconds_factorisation: f64,
     pub seconds_solves: f64,
 }
+
+versioned!(mf_registration_options, mf_registration_metrics);
 
 impl From<RegisterError> for FfiError {
     fn from(e: RegisterError) -> Self {
@@ -219,7 +216,26 @@ pub unsafe extern "C" fn mf_template_mesh(
     })
 }
 
-/// Fills `options` with the defaults: prior on, the library's stage schedule for the path
+/// The defaults of `mf_registration_options` (the whole structure of this version).
+fn registration_options_defaults() -> mf_registration_options {
+    let d = RegistrationOptions::default();
+    mf_registration_options {
+        struct_size: std::mem::size_of::<mf_registration_options>() as u32,
+        use_prior: 1,
+        stiffness_first: 0.0,
+        stiffness_last: 0.0,
+        stages: 0,
+        iterations_per_stage: 0,
+        neck_plane: -1,
+        back_shell: d.back_shell as i32,
+        mouth_curve: d.mouth_curve as i32,
+        progress: None,
+        user_data: std::ptr::null_mut(),
+        prior_model: std::ptr::null(),
+    }
+}
+
+/// Initialises `options` (`struct_size`: `sizeof(mf_registration_options)` in the caller's header) with the defaults: prior on, the library's stage schedule for the path
 /// taken (stiffness, stages, iterations per stage and neck plane 0 or negative; with a
 /// prior: stiffness 300 to 3 in 5 stages of 2 iterations, neck plane on; without one:
 /// 10000 to 3 in 8 stages of 5 iterations, neck plane off), back-of-head shell on, mouth
@@ -228,30 +244,24 @@ pub unsafe extern "C" fn mf_template_mesh(
 /// (the Rust `RegistrationOptions::scan_resolution`).
 ///
 /// # Safety
-/// `options` writable.
+/// `options` NULL or writable for `struct_size` bytes.
 #[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_registration_options_init(
+    options: *mut mf_registration_options,
+    struct_size: u32,
+) -> mf_status {
+    boundary(|| unsafe { versioned::init(options, struct_size, registration_options_defaults()) })
+}
+
+/// Deprecated (until 1.0): `mf_registration_options_init(options, sizeof *options)`, which
+/// writes no more than the caller's structure holds.
+///
+/// # Safety
+/// `options` NULL or writable for this version's `sizeof(mf_registration_options)`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_registration_options_init(options, sizeof *options)")]
 pub unsafe extern "C" fn mf_registration_options_default(options: *mut mf_registration_options) -> mf_status {
-    boundary(|| {
-        let o = out_ptr(options, "options")?;
-        let d = RegistrationOptions::default();
-        unsafe {
-            *o = mf_registration_options {
-                struct_size: std::mem::size_of::<mf_registration_options>() as u32,
-                use_prior: 1,
-                stiffness_first: 0.0,
-                stiffness_last: 0.0,
-                stages: 0,
-                iterations_per_stage: 0,
-                neck_plane: -1,
-                back_shell: d.back_shell as i32,
-                mouth_curve: d.mouth_curve as i32,
-                progress: None,
-                user_data: std::ptr::null_mut(),
-                prior_model: std::ptr::null(),
-            }
-        };
-        Ok(())
-    })
+    unsafe { mf_registration_options_init(options, std::mem::size_of::<mf_registration_options>() as u32) }
 }
 
 /// Registers the template onto `scan` (its own frame and units) given the
@@ -288,12 +298,7 @@ pub unsafe extern "C" fn mf_register(
         let mut callback: mf_progress_fn = None;
         let mut user_data = std::ptr::null_mut();
         if !options.is_null() {
-            let o = unsafe { *options };
-            if (o.struct_size as usize) < std::mem::size_of::<mf_registration_options>() {
-                return Err(FfiError::invalid(
-                    "options.struct_size is not set; use mf_registration_options_default",
-                ));
-            }
+            let o = unsafe { versioned::read(options, registration_options_defaults()) }?;
             use_prior = o.use_prior != 0;
             // The caller's overrides go into both schedules: which one runs
             // depends on whether the template has a prior.
@@ -355,12 +360,17 @@ pub unsafe extern "C" fn mf_register(
         // model_prior is only ever set with use_prior.
         let prior = model_prior.as_ref().or(t.prior.as_ref().filter(|_| use_prior));
         // No landmarks: the face, its units and pose are found in the scan.
-        let lm = if lm.is_empty() {
-            detect_landmarks(&t.template, prior, s, &DetectionOptions::default())?.fitted_landmarks
+        let detection = DetectionOptions::default();
+        let landmarks = if lm.is_empty() {
+            ScanLandmarks::Detected(&detection)
         } else {
-            lm
+            ScanLandmarks::Given(&lm)
         };
-        let result = register_with_progress(&t.template, prior, s, &lm, &opts, &mut progress)?;
+        let input = RegistrationInput::new(&t.template, s, landmarks)
+            .with_prior(prior)
+            .with_options(opts)
+            .with_progress(&mut progress);
+        let result = register(input)?;
         unsafe { *out = Box::into_raw(Box::new(mf_registration { result })) };
         Ok(())
     })
@@ -491,31 +501,23 @@ pub unsafe extern "C" fn mf_registration_get_metrics(
     boundary(|| {
         let r = &unsafe { reference(registration, "registration") }?.result;
         let out = out_ptr(out, "out")?;
-        let size = unsafe { (*out).struct_size };
-        if (size as usize) < std::mem::size_of::<mf_registration_metrics>() {
-            return Err(FfiError::invalid(
-                "out.struct_size is not sizeof(mf_registration_metrics)",
-            ));
-        }
         let m = &r.metrics;
-        unsafe {
-            *out = mf_registration_metrics {
-                struct_size: size,
-                iod: m.iod,
-                feature_point_error: m.feature_point_error,
-                feature_point_error_percent_iod: m.feature_point_error_percent_iod,
-                point_to_surface_mean: m.point_to_surface_mean,
-                point_to_surface_median: m.point_to_surface_median,
-                point_to_surface_percent_iod: m.point_to_surface_percent_iod,
-                corresponded: m.corresponded,
-                scan_vertices_removed: r.scan_vertices_removed,
-                iterations: r.log.len(),
-                seconds_total: r.timings.total,
-                seconds_correspondences: r.timings.correspondences,
-                seconds_factorisation: r.timings.factorisation,
-                seconds_solves: r.timings.solves,
-            }
+        let metrics = mf_registration_metrics {
+            struct_size: 0,
+            iod: m.iod,
+            feature_point_error: m.feature_point_error,
+            feature_point_error_percent_iod: m.feature_point_error_percent_iod,
+            point_to_surface_mean: m.point_to_surface_mean,
+            point_to_surface_median: m.point_to_surface_median,
+            point_to_surface_percent_iod: m.point_to_surface_percent_iod,
+            corresponded: m.corresponded,
+            scan_vertices_removed: r.scan_vertices_removed,
+            iterations: r.log.len(),
+            seconds_total: r.timings.total,
+            seconds_correspondences: r.timings.correspondences,
+            seconds_factorisation: r.timings.factorisation,
+            seconds_solves: r.timings.solves,
         };
-        Ok(())
+        unsafe { versioned::write(out, metrics) }
     })
 }

@@ -2,6 +2,7 @@
 
 use super::spatial::mf_surface_index;
 use super::status::{FfiError, MF_ERROR_DEGENERATE, boundary, mf_status};
+use super::versioned::{self, versioned};
 use super::views::{mf_points_buffer, mf_points_view, read_points, write_points};
 use super::{out_ptr, reference};
 use crate::rigid::icp::{IcpMetric, IcpOptions, icp};
@@ -129,13 +130,7 @@ pub unsafe extern "C" fn mf_similarity_from_landmarks_robust(
 ) -> mf_status {
     boundary(|| {
         out_ptr(out, "out")?;
-        if !report.is_null()
-            && (unsafe { (*report).struct_size } as usize) < std::mem::size_of::<mf_robust_alignment_report>()
-        {
-            return Err(FfiError::invalid(
-                "report.struct_size is not sizeof(mf_robust_alignment_report)",
-            ));
-        }
+        unsafe { versioned::check_output(report) }?;
         let s = unsafe { read_points(&src, "src") }?;
         let d = unsafe { read_points(&dst, "dst") }?;
         let r = align_landmarks_robust(&s, &d, with_scale != 0)?;
@@ -146,14 +141,13 @@ pub unsafe extern "C" fn mf_similarity_from_landmarks_robust(
             }
         }
         if !report.is_null() {
-            unsafe {
-                *report = mf_robust_alignment_report {
-                    struct_size: (*report).struct_size,
-                    inliers: r.inliers.iter().filter(|x| **x).count(),
-                    inlier_rms: r.inlier_rms,
-                    noise_sigma: r.noise_sigma,
-                }
+            let value = mf_robust_alignment_report {
+                struct_size: 0,
+                inliers: r.inliers.iter().filter(|x| **x).count(),
+                inlier_rms: r.inlier_rms,
+                noise_sigma: r.noise_sigma,
             };
+            unsafe { versioned::write(report, value) }?;
         }
         Ok(())
     })
@@ -195,7 +189,7 @@ pub const MF_ICP_POINT_TO_POINT: i32 = 0;
 /// Point-to-plane ICP (the default: faster convergence on smooth surfaces).
 pub const MF_ICP_POINT_TO_PLANE: i32 = 1;
 
-/// ICP options; initialise with `mf_icp_options_default`.
+/// ICP options; initialise with `mf_icp_options_init`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 #[allow(non_camel_case_types)]
@@ -228,29 +222,41 @@ pub struct mf_icp_report {
     pub converged: i32,
 }
 
-/// Fills `options` with the defaults: point-to-plane, no scale, 100
+versioned!(mf_robust_alignment_report, mf_icp_options, mf_icp_report);
+
+/// The defaults of `mf_icp_options` (the whole structure of this version).
+fn icp_options_defaults() -> mf_icp_options {
+    let d = IcpOptions::default();
+    mf_icp_options {
+        struct_size: std::mem::size_of::<mf_icp_options>() as u32,
+        metric: MF_ICP_POINT_TO_PLANE,
+        with_scale: 0,
+        max_iterations: d.max_iterations as u32,
+        trim_fraction: d.trim_fraction,
+        max_distance: d.max_distance,
+        tolerance: d.tolerance,
+    }
+}
+
+/// Initialises `options` (`struct_size`: `sizeof(mf_icp_options)` in the caller's header) with the defaults: point-to-plane, no scale, 100
 /// iterations, no trimming, no distance limit, tolerance 1e-12.
 ///
 /// # Safety
-/// `options` writable.
+/// `options` NULL or writable for `struct_size` bytes.
 #[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_icp_options_init(options: *mut mf_icp_options, struct_size: u32) -> mf_status {
+    boundary(|| unsafe { versioned::init(options, struct_size, icp_options_defaults()) })
+}
+
+/// Deprecated (until 1.0): `mf_icp_options_init(options, sizeof *options)`, which
+/// writes no more than the caller's structure holds.
+///
+/// # Safety
+/// `options` NULL or writable for this version's `sizeof(mf_icp_options)`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_icp_options_init(options, sizeof *options)")]
 pub unsafe extern "C" fn mf_icp_options_default(options: *mut mf_icp_options) -> mf_status {
-    boundary(|| {
-        let o = out_ptr(options, "options")?;
-        let d = IcpOptions::default();
-        unsafe {
-            *o = mf_icp_options {
-                struct_size: std::mem::size_of::<mf_icp_options>() as u32,
-                metric: MF_ICP_POINT_TO_PLANE,
-                with_scale: 0,
-                max_iterations: d.max_iterations as u32,
-                trim_fraction: d.trim_fraction,
-                max_distance: d.max_distance,
-                tolerance: d.tolerance,
-            }
-        };
-        Ok(())
-    })
+    unsafe { mf_icp_options_init(options, std::mem::size_of::<mf_icp_options>() as u32) }
 }
 
 /// Aligns `source` points onto the surface indexed by `target` with ICP,
@@ -274,12 +280,7 @@ pub unsafe extern "C" fn mf_icp(
         let opts = if options.is_null() {
             IcpOptions::default()
         } else {
-            let o = unsafe { *options };
-            if (o.struct_size as usize) < std::mem::size_of::<mf_icp_options>() {
-                return Err(FfiError::invalid(
-                    "options.struct_size is not set; use mf_icp_options_default",
-                ));
-            }
+            let o = unsafe { versioned::read(options, icp_options_defaults()) }?;
             IcpOptions {
                 metric: match o.metric {
                     MF_ICP_POINT_TO_POINT => IcpMetric::PointToPoint,
@@ -293,9 +294,7 @@ pub unsafe extern "C" fn mf_icp(
                 tolerance: o.tolerance,
             }
         };
-        if !report.is_null() && (unsafe { (*report).struct_size } as usize) < std::mem::size_of::<mf_icp_report>() {
-            return Err(FfiError::invalid("report.struct_size is not sizeof(mf_icp_report)"));
-        }
+        unsafe { versioned::check_output(report) }?;
         let start = if initial.is_null() {
             Similarity::identity()
         } else {
@@ -305,15 +304,14 @@ pub unsafe extern "C" fn mf_icp(
         let r = icp(&s, t, &start, &opts)?;
         write_similarity(out, &r.transform)?;
         if !report.is_null() {
-            unsafe {
-                *report = mf_icp_report {
-                    struct_size: (*report).struct_size,
-                    iterations: r.iterations as u32,
-                    rms: r.rms,
-                    inlier_fraction: r.inlier_fraction,
-                    converged: r.converged as i32,
-                }
+            let value = mf_icp_report {
+                struct_size: 0,
+                iterations: r.iterations as u32,
+                rms: r.rms,
+                inlier_fraction: r.inlier_fraction,
+                converged: r.converged as i32,
             };
+            unsafe { versioned::write(report, value) }?;
         }
         Ok(())
     })

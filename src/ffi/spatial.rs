@@ -3,6 +3,7 @@
 
 use super::mesh::mf_mesh;
 use super::status::{FfiError, boundary, mf_status};
+use super::versioned::{self, versioned};
 use super::views::{mf_points_buffer, mf_points_view, read_points, write_points};
 use super::{out_ptr, reference};
 use crate::mesh::geometry::{NormalWeighting, mean_edge_length, vertex_normals};
@@ -114,12 +115,8 @@ pub unsafe extern "C" fn mf_surface_index_closest_points(
 ) -> mf_status {
     boundary(|| {
         let s = &unsafe { reference(index, "index") }?.index;
-        let o = unsafe { reference(out, "out") }?;
-        if (o.struct_size as usize) < std::mem::size_of::<mf_closest_points_out>() {
-            return Err(FfiError::invalid(
-                "out.struct_size is not sizeof(mf_closest_points_out)",
-            ));
-        }
+        unsafe { reference(out, "out") }?;
+        let o = &unsafe { versioned::read(out, versioned::zeroed()) }?;
         if max_distance.is_nan() || max_distance <= 0.0 {
             return Err(FfiError::invalid(format!(
                 "max_distance must be positive (INFINITY for no limit), got {max_distance}"
@@ -262,7 +259,7 @@ pub unsafe extern "C" fn mf_point_index_normals(
 }
 
 /// Correspondence rules, see `mf_find_correspondences`. Initialise with
-/// `mf_correspondence_rules_default`.
+/// `mf_correspondence_rules_init`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 #[allow(non_camel_case_types)]
@@ -320,37 +317,50 @@ pub struct mf_correspondence_report {
     pub mean_accepted_distance: f64,
 }
 
-/// Fills `rules` with the defaults: boundary rejection, 60° normal limit,
+versioned!(mf_closest_points_out, mf_correspondence_rules, mf_correspondence_report);
+
+/// The defaults of `mf_correspondence_rules` (the whole structure of this version).
+fn correspondence_rules_defaults() -> mf_correspondence_rules {
+    mf_correspondence_rules {
+        struct_size: std::mem::size_of::<mf_correspondence_rules>() as u32,
+        reject_boundary: 1,
+        max_normal_angle_deg: 60.0,
+        distance_limit_kind: MF_DISTANCE_LIMIT_EDGE_MULTIPLE,
+        distance_limit: 10.0,
+        reject_crossing: 0,
+        robust_kind: MF_ROBUST_NONE,
+        robust_scale: 1.0,
+    }
+}
+
+/// Initialises `rules` (`struct_size`: `sizeof(mf_correspondence_rules)` in the caller's header) with the defaults: boundary rejection, 60° normal limit,
 /// 10 mean edges distance limit, no crossing test, no robust weights.
 ///
 /// # Safety
-/// `rules` writable.
+/// `rules` NULL or writable for `struct_size` bytes.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_correspondence_rules_default(rules: *mut mf_correspondence_rules) -> mf_status {
-    boundary(|| {
-        let r = out_ptr(rules, "rules")?;
-        unsafe {
-            *r = mf_correspondence_rules {
-                struct_size: std::mem::size_of::<mf_correspondence_rules>() as u32,
-                reject_boundary: 1,
-                max_normal_angle_deg: 60.0,
-                distance_limit_kind: MF_DISTANCE_LIMIT_EDGE_MULTIPLE,
-                distance_limit: 10.0,
-                reject_crossing: 0,
-                robust_kind: MF_ROBUST_NONE,
-                robust_scale: 1.0,
-            }
-        };
-        Ok(())
-    })
+pub unsafe extern "C" fn mf_correspondence_rules_init(
+    rules: *mut mf_correspondence_rules,
+    struct_size: u32,
+) -> mf_status {
+    boundary(|| unsafe { versioned::init(rules, struct_size, correspondence_rules_defaults()) })
 }
 
-fn rules_from(r: &mf_correspondence_rules) -> Result<CorrespondenceRules, FfiError> {
-    if (r.struct_size as usize) < std::mem::size_of::<mf_correspondence_rules>() {
-        return Err(FfiError::invalid(
-            "rules.struct_size is not set; use mf_correspondence_rules_default",
-        ));
-    }
+/// Deprecated (until 1.0): `mf_correspondence_rules_init(rules, sizeof *rules)`, which
+/// writes no more than the caller's structure holds.
+///
+/// # Safety
+/// `rules` NULL or writable for this version's `sizeof(mf_correspondence_rules)`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_correspondence_rules_init(rules, sizeof *rules)")]
+pub unsafe extern "C" fn mf_correspondence_rules_default(rules: *mut mf_correspondence_rules) -> mf_status {
+    unsafe { mf_correspondence_rules_init(rules, std::mem::size_of::<mf_correspondence_rules>() as u32) }
+}
+
+/// # Safety
+/// `rules` non-NULL and readable for its `struct_size` bytes.
+unsafe fn rules_from(rules: *const mf_correspondence_rules) -> Result<CorrespondenceRules, FfiError> {
+    let r = &unsafe { versioned::read(rules, correspondence_rules_defaults()) }?;
     let positive = |x: f64, what: &str| {
         if x > 0.0 && x.is_finite() {
             Ok(x)
@@ -414,16 +424,10 @@ pub unsafe extern "C" fn mf_find_correspondences(
         let rules = if rules.is_null() {
             CorrespondenceRules::default()
         } else {
-            rules_from(unsafe { &*rules })?
+            unsafe { rules_from(rules) }?
         };
         t.validate()?;
-        if !report.is_null()
-            && (unsafe { (*report).struct_size } as usize) < std::mem::size_of::<mf_correspondence_report>()
-        {
-            return Err(FfiError::invalid(
-                "report.struct_size is not sizeof(mf_correspondence_report)",
-            ));
-        }
+        unsafe { versioned::check_output(report) }?;
         let normals = vertex_normals(t, NormalWeighting::Angle);
         let edge = mean_edge_length(t, &Edges::new(t));
         let template_index = if rules.reject_crossing {
@@ -463,8 +467,8 @@ pub unsafe extern "C" fn mf_find_correspondences(
                 }),
             );
             if !report.is_null() {
-                *report = mf_correspondence_report {
-                    struct_size: (*report).struct_size,
+                let value = mf_correspondence_report {
+                    struct_size: 0,
                     accepted: r.accepted,
                     no_target: r.no_target,
                     boundary: r.boundary,
@@ -473,6 +477,7 @@ pub unsafe extern "C" fn mf_find_correspondences(
                     crossing: r.crossing,
                     mean_accepted_distance: r.mean_accepted_distance,
                 };
+                versioned::write(report, value)?;
             }
         }
         Ok(())

@@ -34,6 +34,16 @@ pub const MF_ERROR_IO: mf_status = 6;
 pub const MF_ERROR_PARSE: mf_status = 7;
 /// A format, variant or feature that is not supported.
 pub const MF_ERROR_UNSUPPORTED: mf_status = 8;
+/// Registration was cancelled by the progress callback.
+pub const MF_ERROR_CANCELLED: mf_status = 9;
+/// No template vertex found a correspondence: the scan does not overlap the
+/// aligned template, or the correspondence rules rejected every candidate
+/// (the message gives the count per rule).
+pub const MF_ERROR_NO_OVERLAP: mf_status = 10;
+/// The registration diverged (non-finite vertices) or its linear system was
+/// singular; the message says which. Also a model fit whose normal
+/// equations were singular or whose coefficients were not finite.
+pub const MF_ERROR_NOT_CONVERGED: mf_status = 11;
 /// A bug inside the library (a caught panic). The library state is still
 /// valid, the call had no effect; please report it with the message.
 pub const MF_ERROR_INTERNAL: mf_status = 99;
@@ -149,9 +159,9 @@ pub extern "C" fn mf_status_name(status: mf_status) -> *const c_char {
         MF_ERROR_IO => b"MF_ERROR_IO\0",
         MF_ERROR_PARSE => b"MF_ERROR_PARSE\0",
         MF_ERROR_UNSUPPORTED => b"MF_ERROR_UNSUPPORTED\0",
-        super::register::MF_ERROR_CANCELLED => b"MF_ERROR_CANCELLED\0",
-        super::register::MF_ERROR_NO_OVERLAP => b"MF_ERROR_NO_OVERLAP\0",
-        super::register::MF_ERROR_NOT_CONVERGED => b"MF_ERROR_NOT_CONVERGED\0",
+        MF_ERROR_CANCELLED => b"MF_ERROR_CANCELLED\0",
+        MF_ERROR_NO_OVERLAP => b"MF_ERROR_NO_OVERLAP\0",
+        MF_ERROR_NOT_CONVERGED => b"MF_ERROR_NOT_CONVERGED\0",
         MF_ERROR_INTERNAL => b"MF_ERROR_INTERNAL\0",
         _ => b"MF_UNKNOWN_STATUS\0",
     };

@@ -6,7 +6,7 @@
 use crate::io::IoError;
 use crate::io::npz::{read_array, read_ict_template, read_strings};
 use crate::mesh::TriMesh;
-use nalgebra::{Point3, Vector3};
+use nalgebra::Point3;
 use std::path::Path;
 
 /// The ICT model in memory (about 20 MB as f32).
@@ -178,19 +178,6 @@ impl IctModel {
     /// Inter-ocular distance of a face of this model: between the centroids
     /// of landmarks 36-41 and 42-47 (centimetres for the model's own faces).
     pub fn inter_ocular_distance(&self, face: &[Point3<f64>]) -> f64 {
-        inter_ocular_distance(&self.landmarks.iter().map(|&v| face[v as usize]).collect::<Vec<_>>())
+        crate::face::inter_ocular_distance(&self.landmarks.iter().map(|&v| face[v as usize]).collect::<Vec<_>>())
     }
-}
-
-/// Inter-ocular distance of 68 iBUG landmarks: between the centroids of
-/// points 36-41 and 42-47 (NaN when any is missing).
-pub fn inter_ocular_distance(landmarks68: &[Point3<f64>]) -> f64 {
-    if landmarks68.len() < 48 {
-        return f64::NAN;
-    }
-    let centroid = |r: std::ops::Range<usize>| {
-        let n = r.len() as f64;
-        landmarks68[r].iter().map(|p| p.coords).sum::<Vector3<f64>>() / n
-    };
-    (centroid(36..42) - centroid(42..48)).norm()
 }

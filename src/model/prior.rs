@@ -359,7 +359,7 @@ pub fn fit_prior(
     // Umeyama on closest points would be biased by their sliding).
     let with_size = options.size_sigma > 0.0;
     let size_col = kid + kex;
-    let iod_template = crate::model::ict::inter_ocular_distance(
+    let iod_template = crate::face::inter_ocular_distance(
         &landmarks
             .iter()
             .map(|&v| {

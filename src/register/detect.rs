@@ -22,7 +22,9 @@
 //! score alike ([`RegisterError::SeveralFaces`]): a confident wrong
 //! registration is worse than none.
 
-use super::{RegisterError, Template, prior_frame};
+use super::start::{check_topology, prior_frame};
+use super::{RegisterError, Template};
+use crate::face;
 use crate::mesh::TriMesh;
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
 use crate::model::prior::{FitTarget, PriorFitOptions, ShapePrior, fit_prior};
@@ -347,12 +349,16 @@ pub fn detect_landmarks(
             .filter(|&&v| v != u32::MAX)
             .map(|&v| tpos[v as usize])
     };
-    let (Some(nose), Some(_), Some(_)) = (landmark(30), landmark(36), landmark(45)) else {
+    let (Some(nose), Some(_), Some(_)) = (
+        landmark(face::NOSE_TIP),
+        landmark(face::RIGHT_EYE_OUTER),
+        landmark(face::LEFT_EYE_OUTER),
+    ) else {
         return Err(RegisterError::Invalid(
             "landmark detection needs the template's nose tip (30) and outer eye corners (36, 45)".into(),
         ));
     };
-    let iod_t = crate::model::ict::inter_ocular_distance(&template.landmark_points(tpos));
+    let iod_t = crate::face::inter_ocular_distance(&template.landmark_points(tpos));
     if !(iod_t.is_finite() && iod_t > 0.0) {
         return Err(RegisterError::Invalid("the template's eye landmarks coincide".into()));
     }
@@ -595,13 +601,7 @@ pub fn detect_landmarks(
             * pose.scale;
     let face: Vec<Point3<f64>> = match prior {
         Some(prior) => {
-            if prior.mean.len() != tpos.len() {
-                return Err(RegisterError::Invalid(format!(
-                    "the prior has {} vertices, the template {}",
-                    prior.mean.len(),
-                    tpos.len()
-                )));
-            }
+            check_topology(prior, template)?;
             let none = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); template.landmarks.len()];
             let target = FitTarget {
                 scan: &scan_surface,

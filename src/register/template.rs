@@ -1,6 +1,7 @@
 //! The registration template: a mesh, its landmark vertices (iBUG 68 by
 //! default) and the named regions the paper's constraints act on.
 
+use crate::face;
 use crate::io::IoError;
 use crate::mesh::topology::boundary_loops;
 use crate::mesh::{MeshError, TriMesh};
@@ -120,9 +121,12 @@ impl Template {
         let p = &self.mesh.positions;
         let lm = |i: usize| self.landmarks.get(i).copied().filter(|&v| v != u32::MAX);
         let group = |r: std::ops::Range<usize>| centroid(p, r.filter_map(lm));
-        let (Some(mouth), Some(eye_r), Some(eye_l), Some(chin)) =
-            (group(60..68), group(36..42), group(42..48), group(8..9))
-        else {
+        let (Some(mouth), Some(eye_r), Some(eye_l), Some(chin)) = (
+            group(face::INNER_LIPS),
+            group(face::RIGHT_EYE),
+            group(face::LEFT_EYE),
+            group(face::CHIN..face::CHIN + 1),
+        ) else {
             return Regions::default();
         };
         let mut loops = boundary_loops(&self.mesh);
@@ -204,7 +208,7 @@ mod tests {
         // Behind the ears on the whole (z is the template's forward axis; the
         // detection's frame follows the landmarks and tilts), nowhere near the face.
         let ear_z = 0.5 * (p[t.landmarks[0] as usize].z + p[t.landmarks[16] as usize].z);
-        let iod = crate::model::ict::inter_ocular_distance(&t.landmark_points(p));
+        let iod = crate::face::inter_ocular_distance(&t.landmark_points(p));
         let mean_z = r.back.iter().map(|&v| p[v as usize].z).sum::<f64>() / r.back.len() as f64;
         let nose_z = p[t.landmarks[30] as usize].z;
         assert!(r.back.iter().all(|&v| p[v as usize].z < nose_z - iod));

@@ -89,26 +89,7 @@ impl PointIndex {
                 .par_iter()
                 .map(|p| {
                     let nb = self.k_nearest(p, k);
-                    let c: Vector3<f64> = nb
-                        .iter()
-                        .map(|&(i, _)| self.points[i as usize].coords)
-                        .sum::<Vector3<f64>>()
-                        / nb.len() as f64;
-                    let cov: Matrix3<f64> = nb
-                        .iter()
-                        .map(|&(i, _)| {
-                            let d = self.points[i as usize].coords - c;
-                            d * d.transpose()
-                        })
-                        .sum();
-                    let eig = SymmetricEigen::new(cov);
-                    let (imin, _) = eig
-                        .eigenvalues
-                        .iter()
-                        .enumerate()
-                        .min_by(|a, b| a.1.total_cmp(b.1))
-                        .expect("3 eigenvalues");
-                    let mut n: Vector3<f64> = eig.eigenvectors.column(imin).into_owned();
+                    let (_, mut n) = fit_plane(nb.iter().map(|&(i, _)| self.points[i as usize]));
                     if let Some(v) = viewpoint {
                         if n.dot(&(v - p)) < 0.0 {
                             n = -n;
@@ -119,6 +100,33 @@ impl PointIndex {
                 .collect()
         })
     }
+}
+
+/// The least-squares plane through `points` (at least one): their centroid
+/// and the unit direction of least variance (PCA; its sign as the eigen
+/// solver returns it). Iterates `points` twice, allocating nothing.
+pub fn fit_plane<I>(points: I) -> (Point3<f64>, Vector3<f64>)
+where
+    I: Iterator<Item = Point3<f64>> + Clone,
+{
+    let (sum, n) = points
+        .clone()
+        .fold((Vector3::zeros(), 0usize), |(s, n), p| (s + p.coords, n + 1));
+    let c: Vector3<f64> = sum / n as f64;
+    let cov: Matrix3<f64> = points
+        .map(|p| {
+            let d = p.coords - c;
+            d * d.transpose()
+        })
+        .sum();
+    let eig = SymmetricEigen::new(cov);
+    let (imin, _) = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .expect("3 eigenvalues");
+    (Point3::from(c), eig.eigenvectors.column(imin).into_owned())
 }
 
 #[cfg(test)]

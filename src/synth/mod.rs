@@ -200,11 +200,11 @@ fn centroid(points: &[Point3<f64>], ids: &[u32], range: std::ops::Range<usize>) 
 fn occluder_meshes(o: Occluder, face: &TriMesh, lm: &[u32], axes: &Rotation3<f64>, rng: &mut StdRng) -> Vec<TriMesh> {
     let p = &face.positions;
     let (right, up, fwd) = (axes * Vector3::x(), axes * Vector3::y(), axes * Vector3::z());
-    let left_eye = centroid(p, lm, 42..48);
-    let right_eye = centroid(p, lm, 36..42);
+    let left_eye = centroid(p, lm, crate::face::LEFT_EYE);
+    let right_eye = centroid(p, lm, crate::face::RIGHT_EYE);
     match o {
         Occluder::Hand => {
-            let mouth = centroid(p, lm, 48..68);
+            let mouth = centroid(p, lm, crate::face::OUTER_LIPS.start..crate::face::INNER_LIPS.end);
             vec![ellipsoid(
                 mouth + fwd * 22.0 - up * 8.0,
                 [right * 50.0, up * 38.0, fwd * 14.0],
@@ -236,7 +236,7 @@ fn occluder_meshes(o: Occluder, face: &TriMesh, lm: &[u32], axes: &Rotation3<f64
         }
         Occluder::Hair => {
             // The skin above the brows, lifted along its normals by 5-12 mm.
-            let brow = centroid(p, lm, 17..27);
+            let brow = centroid(p, lm, crate::face::BROWS);
             let normals = vertex_normals(face, NormalWeighting::Angle);
             let lift: Vec<f64> = (0..p.len()).map(|_| rng.random_range(5.0..12.0)).collect();
             let keep: Vec<bool> = p.iter().map(|q| (q - brow).dot(&up) > 18.0).collect();
@@ -571,7 +571,7 @@ pub fn simulate(model: &IctModel, spec: &ScanSpec) -> SimulatedScan {
     scan.positions.iter_mut().for_each(|p| *p = scale(p));
     let truth_lm: Vec<Point3<f64>> = model.landmarks.iter().map(|&v| face_pts[v as usize]).collect();
     SimulatedScan {
-        iod: crate::model::ict::inter_ocular_distance(&truth_lm) * k,
+        iod: crate::face::inter_ocular_distance(&truth_lm) * k,
         scan,
         landmarks: landmarks.iter().map(scale).collect(),
         truth: face_pts.iter().map(scale).collect(),

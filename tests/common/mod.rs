@@ -50,3 +50,15 @@ pub fn vrml_text(mesh: &morphface::TriMesh) -> String {
     s.push_str("  ]\n } } ] }\n");
     s
 }
+
+/// The built-in template, loaded once per test binary.
+pub fn template() -> &'static morphface::register::Template {
+    static T: std::sync::OnceLock<morphface::register::Template> = std::sync::OnceLock::new();
+    T.get_or_init(|| morphface::register::Template::default_ict().unwrap())
+}
+
+/// The built-in ICT shape prior, loaded once per test binary.
+pub fn prior() -> &'static morphface::model::prior::ShapePrior {
+    static P: std::sync::OnceLock<morphface::model::prior::ShapePrior> = std::sync::OnceLock::new();
+    P.get_or_init(|| morphface::model::prior::ShapePrior::default_ict().unwrap())
+}

@@ -931,10 +931,10 @@ fn emit(json: bool, report: Result<serde_json::Value>) -> Result<()> {
 /// jaw): a file of 51 points for a 68-point template is taken as 17-67.
 fn read_scan_landmarks(path: &Path, count: usize) -> Result<Vec<nalgebra::Point3<f64>>> {
     let mut points = io::landmarks::read_landmarks(path).map_err(|e| e.to_string())?.points;
-    if points.len() == 51 && count == 68 {
-        let mut full = vec![nalgebra::Point3::new(f64::NAN, f64::NAN, f64::NAN); 17];
-        full.extend(points);
-        points = full;
+    if count == morphface::face::LANDMARKS {
+        if let Some(full) = morphface::face::to_68(&points) {
+            points = full;
+        }
     }
     if points.len() != count {
         return Err(format!(
@@ -1392,8 +1392,9 @@ fn register(
     scan_resolution: Option<&str>,
     output: Output,
 ) -> Result<()> {
-    use morphface::register::detect::{DetectionOptions, detect_landmarks};
-    use morphface::register::{Method, RegistrationOptions, Template, register_with_prior};
+    use morphface::register::{
+        DetectionOptions, Method, RegisterError, RegistrationInput, RegistrationOptions, ScanLandmarks, Template,
+    };
     let scan_resolution = match scan_resolution {
         None => RegistrationOptions::default().scan_resolution,
         Some("none") => None,
@@ -1418,25 +1419,29 @@ fn register(
     let prior = load_prior(prior, &template)?;
     let mut scan = load(scan_path)?;
     let repair = morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
-    let detection = match scan_landmarks {
-        Some(_) => None,
-        None => Some(
-            detect_landmarks(&template, prior.as_ref(), &scan, &DetectionOptions::default())
-                .map_err(|e| format!("landmark detection failed: {e}"))?,
-        ),
+    let given = match scan_landmarks {
+        Some(path) => Some(read_scan_landmarks(path, template.landmarks.len())?),
+        None => None,
     };
-    let points = match (scan_landmarks, &detection) {
-        (Some(path), _) => read_scan_landmarks(path, template.landmarks.len())?,
-        (None, Some(d)) => d.fitted_landmarks.clone(),
-        (None, None) => unreachable!("detected when not given"),
+    let detection_options = DetectionOptions::default();
+    let landmarks = match &given {
+        Some(points) => ScanLandmarks::Given(points),
+        None => ScanLandmarks::Detected(&detection_options),
     };
     let options = RegistrationOptions {
         method,
         scan_resolution,
         ..Default::default()
     };
-    let r = register_with_prior(&template, prior.as_ref(), &scan, &points, &options)
-        .map_err(|e| format!("registration failed: {e}"))?;
+    let input = RegistrationInput::new(&template, &scan, landmarks)
+        .with_prior(prior.as_ref())
+        .with_options(options);
+    let r = morphface::register::register(input).map_err(|e| match e {
+        e @ (RegisterError::NoFace { .. } | RegisterError::SeveralFaces { .. }) if given.is_none() => {
+            format!("landmark detection failed: {e}")
+        }
+        e => format!("registration failed: {e}"),
+    })?;
     io::write_mesh(out, &r.mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
     if let Some(path) = corresponded {
         let text: String = r
@@ -1475,15 +1480,15 @@ fn register(
         scan_triangles_resampled: r.scan_triangles_resampled,
         scan_triangles_reoriented: r.scan_triangles_reoriented,
         landmark_inliers: r.landmark_inliers.iter().filter(|x| **x).count(),
-        landmarks_given: points.iter().filter(|p| p.iter().all(|x| x.is_finite())).count(),
+        landmarks_given: r.landmarks.iter().filter(|p| p.iter().all(|x| x.is_finite())).count(),
         corresponded_vertices: r.metrics.corresponded,
         template_vertices: r.mesh.vertex_count(),
         metrics: &r.metrics,
         timings: &r.timings,
         iterations: &r.log,
         used_prior: prior.is_some(),
-        landmarks: if detection.is_some() { "detected" } else { "given" },
-        detection: detection.as_ref(),
+        landmarks: if r.detection.is_some() { "detected" } else { "given" },
+        detection: r.detection.as_ref(),
     };
     let json = serde_json::to_string_pretty(&rep).map_err(|e| e.to_string())?;
     if let Some(path) = report {
@@ -1715,7 +1720,7 @@ fn landmarks_command(
     let d = detect_landmarks(&template, prior.as_ref(), &scan, &DetectionOptions::default())
         .map_err(|e| format!("landmark detection failed: {e}"))?;
     io::landmarks::write_landmarks_text(out, &d.landmarks).map_err(|e| e.to_string())?;
-    let iod = morphface::model::ict::inter_ocular_distance(&d.fitted_landmarks);
+    let iod = morphface::face::inter_ocular_distance(&d.fitted_landmarks);
     // Each checked landmark's distance to the detected one (None where either is missing).
     let distances: Vec<Option<f64>> = checked
         .iter()

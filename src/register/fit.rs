@@ -1,0 +1,264 @@
+//! Stage 5: the non-rigid fit, Gauss-Newton over the stiffness schedule
+//! (eq. 7-10 for [`Method::Laplacian`], Amberg's optimal step for
+//! [`Method::Nicp`]).
+
+use super::constraints::{Constraints, Targets};
+use super::nicp::Nicp;
+use super::options::{Method, RegistrationOptions, Schedule};
+use super::template::Template;
+use super::{IterationLog, RegisterError, Timings};
+use crate::linalg::SpdSolver;
+use crate::mesh::TriMesh;
+use crate::mesh::deformation::{DeformationGradient, NormalColumn, deformation_smoothness, normal_column};
+use crate::mesh::geometry::{NormalWeighting, vertex_normals};
+use crate::spatial::SurfaceIndex;
+use crate::spatial::correspondence::{self, Correspondence, DistanceLimit, RobustWeight, Status, Target};
+use nalgebra::{Point3, Vector3};
+use sprs::{CsMat, TriMat};
+use std::time::Instant;
+
+/// NICP's stiffness relative to the Laplacian method's for the same schedule:
+/// its 12 unknowns per vertex need a stiffer map field.
+const NICP_STIFFNESS_SCALE: f64 = 1000.0;
+
+/// The smoothness operator of the Laplacian method, fixed for the whole fit.
+pub struct Smoothness {
+    /// `DᵀD`, D the difference of deformation gradients across edges, over
+    /// the unknowns `[v; n̄]`.
+    pub dtd: CsMat<f64>,
+}
+
+impl Smoothness {
+    /// The operator of `start` (the template's topology at the start shape).
+    pub fn new(start: &TriMesh) -> Result<Smoothness, RegisterError> {
+        let gradient =
+            DeformationGradient::new(start, NormalColumn::SqrtDoubleArea).map_err(RegisterError::Template)?;
+        let d = deformation_smoothness(start, &gradient);
+        Ok(Smoothness {
+            dtd: &d.transpose_view().to_csr() * &d,
+        })
+    }
+}
+
+/// What the fit holds the template to.
+pub struct FitProblem<'a> {
+    pub template: &'a Template,
+    /// The scan, prepared.
+    pub scan: &'a SurfaceIndex,
+    /// In the template's landmark order, NaN where missing.
+    pub scan_landmarks: &'a [Point3<f64>],
+    /// Landmarks the alignment kept; the others do not pull.
+    pub inliers: &'a [bool],
+    /// The start shape: the back-of-head shell holds to it.
+    pub start: &'a [Point3<f64>],
+    /// Mean template edge in scan units.
+    pub edge: f64,
+    pub constraints: &'a Constraints,
+    pub options: &'a RegistrationOptions,
+    pub schedule: &'a Schedule,
+}
+
+/// The fitted vertices, with the last iteration's correspondences.
+pub struct Fitted {
+    pub positions: Vec<Point3<f64>>,
+    pub correspondences: Option<Vec<Correspondence>>,
+    pub log: Vec<IterationLog>,
+}
+
+/// Fits `mesh` (at the start shape) to the scan, calling `tick` after every
+/// iteration (an error from it stops the fit).
+pub fn fit(
+    problem: &FitProblem,
+    mesh: &TriMesh,
+    smoothness: &Smoothness,
+    timings: &mut Timings,
+    tick: &mut dyn FnMut() -> Result<(), RegisterError>,
+) -> Result<Fitted, RegisterError> {
+    let FitProblem {
+        template,
+        scan,
+        scan_landmarks,
+        inliers,
+        start,
+        edge,
+        constraints,
+        options,
+        schedule,
+    } = *problem;
+    let (n, f) = (mesh.vertex_count(), mesh.triangle_count());
+    let mut v = mesh.positions.clone();
+    let mut solver: Option<SpdSolver> = None;
+    let mut nicp = Nicp::new(mesh, edge);
+    let mut nicp_x = Nicp::identity(n);
+    let mut log = Vec::new();
+    let stages = schedule.stiffness.len();
+    let mut current = mesh.clone();
+    let mut previous: Option<Vec<Correspondence>> = None;
+    for (stage, &alpha) in schedule.stiffness.iter().enumerate() {
+        let s = if stages > 1 {
+            stage as f64 / (stages - 1) as f64
+        } else {
+            1.0
+        };
+        let lw = schedule.landmark_weight;
+        let gamma = lw[0] * (lw[1] / lw[0]).powf(s);
+        let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
+        let mut rules = options.rules.clone();
+        rules.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
+        if schedule.robust_scale > 0.0 {
+            rules.robust = Some(RobustWeight::GemanMcClure {
+                scale: schedule.robust_scale * edge,
+            });
+        }
+        // Per-vertex weights of the stage's factorisation (see below).
+        let mut slot: Vec<f64> = Vec::new();
+        let mut factorised_stage = false;
+        for _ in 0..schedule.iterations_per_stage {
+            let t = Instant::now();
+            current.positions.clone_from(&v);
+            let normals = vertex_normals(&current, NormalWeighting::Angle);
+            let (corr, report) = correspondence::find_hinted(
+                &v,
+                &normals,
+                &Target::Surface(scan),
+                &rules,
+                edge,
+                None,
+                previous.as_deref(),
+            );
+            timings.correspondences += t.elapsed().as_secs_f64();
+            if report.accepted == 0 && stage == 0 {
+                return Err(RegisterError::AllCorrespondencesRejected {
+                    no_target: report.no_target,
+                    boundary: report.boundary,
+                    normal: report.normal,
+                    distance: report.distance,
+                    crossing: report.crossing,
+                });
+            }
+            // Weights and targets per vertex (data + landmarks + constraints).
+            let mut targets = Targets::new(n);
+            for (i, c) in corr.iter().enumerate() {
+                if c.status == Status::Accepted {
+                    targets.add(i, c.weight, &c.target);
+                } else if constraints.back[i] {
+                    targets.add(i, constraints.weight, &start[i]);
+                }
+            }
+            for (l, &vtx) in template.landmarks.iter().enumerate() {
+                let q = scan_landmarks[l];
+                if vtx != u32::MAX && q.iter().all(|x| x.is_finite()) && inliers[l] {
+                    targets.add(vtx as usize, gamma, &q);
+                }
+            }
+            constraints.add_boundary_targets(template, &v, limit * edge, &mut targets);
+            // One factorisation per stage, with the weights of its first
+            // iteration. Later iterations keep each vertex's total weight:
+            // a larger new weight is capped, and what a smaller one leaves
+            // goes to a fallback target (the start shape on the back of the
+            // head, else the current position: a proximal term, zero at a
+            // fixed point).
+            if !factorised_stage {
+                slot.clone_from(&targets.weight);
+            } else {
+                for i in 0..n {
+                    let w = targets.weight[i];
+                    if w > slot[i] {
+                        targets.weighted_sum[i] *= slot[i] / w;
+                        targets.weight[i] = slot[i];
+                    } else if slot[i] > w {
+                        let fallback = if constraints.back[i] { start[i] } else { v[i] };
+                        targets.add(i, slot[i] - w, &fallback);
+                    }
+                }
+            }
+            let Targets {
+                weight: w,
+                weighted_sum: target,
+            } = &targets;
+            let new_v = match options.method {
+                Method::Laplacian => {
+                    // ñ: the current triangles' normal columns.
+                    let cols: Vec<Vector3<f64>> = (0..f)
+                        .map(|t| normal_column(&current.triangle_points(t), NormalColumn::SqrtDoubleArea))
+                        .collect();
+                    // A = α ē² DᵀD + diag([w + ε; β]); ε keeps A definite where nothing pins a vertex.
+                    let eps = 1e-6 * alpha;
+                    if !factorised_stage {
+                        let mut diag = TriMat::new((n + f, n + f));
+                        for i in 0..n {
+                            diag.add_triplet(i, i, w[i] + eps);
+                        }
+                        for t in 0..f {
+                            diag.add_triplet(n + t, n + t, options.normal_weight);
+                        }
+                        let diag: CsMat<f64> = diag.to_csr();
+                        // The pattern (DᵀD plus a diagonal that is never zero) is fixed: one symbolic analysis.
+                        let a_mat = &smoothness.dtd.map(|x| x * alpha * edge * edge) + &diag;
+                        let t = Instant::now();
+                        match solver.as_mut() {
+                            None => solver = Some(SpdSolver::new(&a_mat)?),
+                            Some(s) => s.refactorise(&a_mat)?,
+                        }
+                        factorised_stage = true;
+                        timings.factorisation += t.elapsed().as_secs_f64();
+                    }
+                    let t = Instant::now();
+                    let mut rhs = vec![0.0; 3 * (n + f)];
+                    for c in 0..3 {
+                        let col = &mut rhs[c * (n + f)..(c + 1) * (n + f)];
+                        for i in 0..n {
+                            col[i] = target[i][c] + eps * v[i][c];
+                        }
+                        for t in 0..f {
+                            col[n + t] = options.normal_weight * cols[t][c];
+                        }
+                    }
+                    solver.as_ref().expect("factorised").solve_in_place(&mut rhs, 3);
+                    timings.solves += t.elapsed().as_secs_f64();
+                    (0..n)
+                        .map(|i| Point3::new(rhs[i], rhs[(n + f) + i], rhs[2 * (n + f) + i]))
+                        .collect::<Vec<_>>()
+                }
+                Method::Nicp => {
+                    let t = Instant::now();
+                    let new_v = nicp.step(
+                        NICP_STIFFNESS_SCALE * alpha * edge * edge,
+                        w,
+                        target,
+                        !factorised_stage,
+                        &mut nicp_x,
+                    )?;
+                    factorised_stage = true;
+                    timings.factorisation += t.elapsed().as_secs_f64();
+                    new_v
+                }
+            };
+            let mut max_move: f64 = 0.0;
+            for (i, &p) in new_v.iter().enumerate() {
+                if !p.iter().all(|x| x.is_finite()) {
+                    return Err(RegisterError::Diverged { stage });
+                }
+                max_move = max_move.max((p - v[i]).norm());
+                v[i] = p;
+            }
+            previous = Some(corr);
+            log.push(IterationLog {
+                stage,
+                stiffness: alpha,
+                accepted: report.accepted,
+                mean_distance: report.mean_accepted_distance,
+                max_move,
+            });
+            tick()?;
+            if max_move < 1e-3 * edge {
+                break;
+            }
+        }
+    }
+    Ok(Fitted {
+        positions: v,
+        correspondences: previous,
+        log,
+    })
+}

@@ -1,0 +1,194 @@
+//! What a registration does, stage by stage, and how hard it holds to what.
+//! The measurements behind the defaults are in `docs/tuning.md`.
+
+use super::RegisterError;
+use crate::spatial::correspondence::CorrespondenceRules;
+use serde::Serialize;
+
+/// The fitting method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Method {
+    /// The paper's: smoothness of the deformation gradients with auxiliary normals.
+    Laplacian,
+    /// Amberg, Romdhani and Vetter's optimal-step NICP: one affine map per
+    /// vertex, stiffness on the maps' differences along edges.
+    Nicp,
+}
+
+/// How the non-rigid fit proceeds, stage by stage. A registration that
+/// starts from a fitted shape prior and one that starts from the
+/// landmark-aligned template (the plain method) need different ones:
+/// [`Schedule::with_prior`] and [`Schedule::without_prior`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Schedule {
+    /// Stiffness α of each stage, decreasing.
+    pub stiffness: Vec<f64>,
+    /// Gauss-Newton iterations per stage (fewer when the mesh stops moving).
+    /// The system matrix is factorised once per stage (see the fallback
+    /// targets in the fitting loop); each iteration costs new closest
+    /// points and three solves.
+    pub iterations_per_stage: usize,
+    /// Landmark weight γ at the first and the last stage, geometric in between.
+    pub landmark_weight: [f64; 2],
+    /// Robust (Geman-McClure) weights with this scale, in mean template edges; 0: off.
+    pub robust_scale: f64,
+    /// Hold the template's neck boundary on the plane it spans at the start.
+    pub neck_plane: bool,
+}
+
+impl Schedule {
+    /// After a prior fit: the fitted instance already has the person's
+    /// proportions, placed by the landmarks, so the fit starts fairly loose,
+    /// the landmarks are light (annotations carry millimetres of noise that
+    /// drag vertices sideways) and the neck plane spanned by the instance is
+    /// the person's.
+    pub fn with_prior() -> Schedule {
+        Schedule {
+            stiffness: vec![300.0, 100.0, 30.0, 10.0, 3.0],
+            iterations_per_stage: 2,
+            landmark_weight: [1.0, 0.1],
+            robust_scale: 1.0,
+            neck_plane: true,
+        }
+    }
+
+    /// Without a prior (the plain method): the aligned template has the mean
+    /// proportions, so the fit starts much stiffer (the first stages move
+    /// the whole head as smoothly as a warp) and takes more iterations per
+    /// stage, the landmarks are all that hold the face's parts in place
+    /// along the surface, the data term tolerates the larger residuals of
+    /// the first stages, and the neck plane stays off (the template's neck
+    /// boundary is not the person's).
+    pub fn without_prior() -> Schedule {
+        Schedule {
+            stiffness: vec![10000.0, 3000.0, 1000.0, 300.0, 100.0, 30.0, 10.0, 3.0],
+            iterations_per_stage: 5,
+            landmark_weight: [30.0, 3.0],
+            robust_scale: 3.0,
+            neck_plane: false,
+        }
+    }
+
+    fn validate(&self, name: &str) -> Result<(), RegisterError> {
+        if self.stiffness.is_empty() || self.stiffness.iter().any(|a| !(a.is_finite() && *a > 0.0)) {
+            return Err(RegisterError::Invalid(format!(
+                "{name}.stiffness needs positive finite values, got {:?}",
+                self.stiffness
+            )));
+        }
+        if self.iterations_per_stage == 0 {
+            return Err(RegisterError::Invalid(format!(
+                "{name}.iterations_per_stage must be at least 1"
+            )));
+        }
+        non_negative(
+            &format!("{name}."),
+            &[
+                ("landmark_weight[0]", self.landmark_weight[0]),
+                ("landmark_weight[1]", self.landmark_weight[1]),
+                ("robust_scale", self.robust_scale),
+            ],
+        )
+    }
+}
+
+/// Checks that each named value is finite and non-negative, naming the first that is not.
+pub(crate) fn non_negative(prefix: &str, values: &[(&str, f64)]) -> Result<(), RegisterError> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        Some((what, v)) => Err(RegisterError::Invalid(format!(
+            "{prefix}{what} must be finite and non-negative, got {v}"
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Registration settings. The defaults suit face scans of any unit.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RegistrationOptions {
+    pub method: Method,
+    /// The schedule of a registration that starts from a fitted prior.
+    pub with_prior: Schedule,
+    /// The schedule of one that starts from the aligned template.
+    pub without_prior: Schedule,
+    /// Weight β tying the auxiliary normals to the previous iterate's.
+    pub normal_weight: f64,
+    /// Correspondence rules; the distance limit shrinks from `distance_limit[0]`
+    /// to `distance_limit[1]` mean template edges over the stages.
+    pub rules: CorrespondenceRules,
+    pub distance_limit: [f64; 2],
+    /// Drop scan parts farther than this fraction of the IOD from the aligned template.
+    pub clean_distance_iod: Option<f64>,
+    /// Hold the back of the head to the start shape where the scan has no data.
+    pub back_shell: bool,
+    /// Match the template's mouth loop to the scan's inner-lip curve (from
+    /// landmarks 60-67; open mouths only). Off by default: it folds the lips
+    /// of the ICT template, whose mouth hole lies behind the lips' contact line.
+    pub mouth_curve: bool,
+    /// Weights of the three constraints.
+    pub constraint_weight: f64,
+    /// Scans much denser than this mean edge (in mean template edges) are
+    /// resampled to it before anything else (see
+    /// [`crate::mesh::resample::resample_to_edge`]), so that a scan of a
+    /// million points costs about what one at this density does. `None`
+    /// fits every triangle.
+    pub scan_resolution: Option<f64>,
+}
+
+impl Default for RegistrationOptions {
+    fn default() -> Self {
+        RegistrationOptions {
+            method: Method::Laplacian,
+            with_prior: Schedule::with_prior(),
+            without_prior: Schedule::without_prior(),
+            normal_weight: 1.0,
+            rules: CorrespondenceRules::default(),
+            distance_limit: [10.0, 4.0],
+            clean_distance_iod: Some(0.35),
+            back_shell: true,
+            mouth_curve: false,
+            constraint_weight: 1.0,
+            scan_resolution: Some(0.6),
+        }
+    }
+}
+
+impl RegistrationOptions {
+    /// The schedule a registration with or without a prior follows.
+    pub fn schedule(&self, has_prior: bool) -> &Schedule {
+        if has_prior {
+            &self.with_prior
+        } else {
+            &self.without_prior
+        }
+    }
+
+    /// Checks that every weight and limit is finite and in range, naming the first that is not.
+    pub fn validate(&self) -> Result<(), RegisterError> {
+        self.with_prior.validate("with_prior")?;
+        self.without_prior.validate("without_prior")?;
+        non_negative(
+            "",
+            &[
+                ("normal_weight", self.normal_weight),
+                ("distance_limit[0]", self.distance_limit[0]),
+                ("distance_limit[1]", self.distance_limit[1]),
+                ("constraint_weight", self.constraint_weight),
+            ],
+        )?;
+        if let Some(k) = self.scan_resolution {
+            if !(k.is_finite() && k > 0.0) {
+                return Err(RegisterError::Invalid(format!(
+                    "scan_resolution must be positive and finite, got {k}"
+                )));
+            }
+        }
+        if let Some(k) = self.clean_distance_iod {
+            if !(k.is_finite() && k > 0.0) {
+                return Err(RegisterError::Invalid(format!(
+                    "clean_distance_iod must be positive and finite, got {k}"
+                )));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,69 @@
+//! Stage 3: the shape the non-rigid fit starts from: the landmark-aligned
+//! template, or the instance of a shape prior fitted to the scan (the
+//! person's proportions before any smoothness is traded for data).
+
+use super::RegisterError;
+use super::align::Aligned;
+use super::template::Template;
+use crate::model::prior::{FitTarget, PriorFitOptions, ShapePrior, fit_prior};
+use crate::rigid::Similarity;
+use crate::spatial::SurfaceIndex;
+use nalgebra::Point3;
+
+/// The start shape in the scan's frame: `aligned`'s vertices without a
+/// prior; with one (on the template's topology), its instance fitted to
+/// `scan` and `scan_landmarks` from the alignment.
+pub fn start_shape(
+    template: &Template,
+    prior: Option<&ShapePrior>,
+    aligned: &Aligned,
+    scan: &SurfaceIndex,
+    scan_landmarks: &[Point3<f64>],
+) -> Result<Vec<Point3<f64>>, RegisterError> {
+    let Some(prior) = prior else {
+        return Ok(aligned.mesh.positions.clone());
+    };
+    check_topology(prior, template)?;
+    // The prior may live in another frame and unit than the template (a
+    // model built from registered scans in mm): same topology, so all
+    // vertices give the similarity between them.
+    let prior_to_scan = aligned
+        .transform
+        .then_after(&prior_frame(prior, &template.mesh.positions)?);
+    let target = FitTarget {
+        scan,
+        landmarks: scan_landmarks,
+        edge: aligned.edge,
+    };
+    let fit = fit_prior(
+        prior,
+        &aligned.mesh.triangles,
+        &template.landmarks,
+        &target,
+        &prior_to_scan,
+        &PriorFitOptions::default(),
+    );
+    Ok(fit.positions)
+}
+
+/// A prior must have the template's vertex count (and so its topology).
+pub(crate) fn check_topology(prior: &ShapePrior, template: &Template) -> Result<(), RegisterError> {
+    if prior.mean.len() != template.mesh.vertex_count() {
+        return Err(RegisterError::Invalid(format!(
+            "the prior has {} vertices, the template {}",
+            prior.mean.len(),
+            template.mesh.vertex_count()
+        )));
+    }
+    Ok(())
+}
+
+/// The similarity taking the prior's frame onto the template's (identity
+/// when the prior's mean is the template mesh, as for the built-in pair).
+pub(crate) fn prior_frame(prior: &ShapePrior, template: &[Point3<f64>]) -> Result<Similarity, RegisterError> {
+    if prior.mean.as_slice() == template {
+        return Ok(Similarity::identity());
+    }
+    crate::rigid::umeyama(&prior.mean, template, None, true)
+        .map_err(|e| RegisterError::Invalid(format!("the prior's mean face cannot be aligned to the template: {e}")))
+}
