@@ -138,14 +138,14 @@ int main(void) {
     mf_points_view queries = {landmarks, 68, 24, 8, MF_SCALAR_FLOAT64};
     mf_similarity sim;
     CHECK(mf_template_create_default(&templ) == MF_OK);
-    CHECK(mf_template_mesh(templ, &face, &n) == MF_OK && n == 68);
+    CHECK(mf_template_get_mesh(templ, &face, &n) == MF_OK && n == 68);
     {
         FILE *f = fopen(MORPHFACE_SOURCE_DIR "/data/template/ict_neutral_landmarks.txt", "r");
         CHECK(f != NULL);
         for (k = 0; f && k < 68; k++) CHECK(fscanf(f, "%zu", &lm[k]) == 1);
         if (f) fclose(f);
     }
-    CHECK(mf_mesh_counts(face, &v, &n) == MF_OK && v <= 20000);
+    CHECK(mf_mesh_get_counts(face, &v, &n) == MF_OK && v <= 20000);
     for (k = 0; k < 68; k++) CHECK(lm[k] < v);
     if (failures) return 1;
     CHECK(mf_mesh_get_vertices(face, (mf_points_buffer){pos, v, 24, 8, MF_SCALAR_FLOAT64}) == MF_OK);
@@ -175,6 +175,15 @@ int main(void) {
         CHECK(mf_icp(queries, index, &u.t, NULL, &a, NULL) == MF_OK);
         CHECK(mf_icp(queries, index, NULL, NULL, &b, NULL) == MF_OK);
         CHECK(memcmp(&a, &b, sizeof a) == 0);
+    }
+    /* ... and so do the getters' former names (mf_<handle>_get_<what> now). */
+    {
+        size_t v_old = 0, t_old = 0, t_new = 0, lm_old = 0;
+        mf_mesh *old_face = NULL;
+        CHECK(mf_mesh_counts(face, &v_old, &t_old) == MF_OK && v_old == v);
+        CHECK(mf_mesh_get_counts(face, NULL, &t_new) == MF_OK && t_new == t_old);
+        CHECK(mf_template_mesh(templ, &old_face, &lm_old) == MF_OK && lm_old == 68);
+        mf_mesh_destroy(old_face);
     }
 
     /* A model of three people (tetrahedra), and a fit. */

@@ -7,10 +7,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
 
 namespace {
@@ -101,7 +103,7 @@ TEST(CApi, CreateRejectsInvalidMeshes) {
 TEST(CApi, NullHandlesAreReported) {
     mf_mesh_destroy(nullptr);  // accepted
     std::size_t v = 0, t = 0;
-    EXPECT_EQ(mf_mesh_counts(nullptr, &v, &t), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_mesh_get_counts(nullptr, &v, &t), MF_ERROR_NULL_ARGUMENT);
     EXPECT_NE(last().find("'mesh'"), std::string::npos);
     EXPECT_EQ(mf_mesh_validate(nullptr), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_mesh_repair(nullptr, nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
@@ -115,23 +117,28 @@ TEST(CApi, NullHandlesAreReported) {
     EXPECT_EQ(mf_mesh_topology(nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_landmarks_load(nullptr, nullptr, 0, &v), MF_ERROR_NULL_ARGUMENT);
     mf_mesh* m = square();
-    EXPECT_EQ(mf_mesh_bounding_box(m, nullptr, d), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_mesh_bounding_box(m, nullptr, d), MF_OK);  // an array not wanted
     EXPECT_EQ(mf_mesh_mean_edge_length(m, nullptr), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_mesh_topology(m, nullptr), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_mesh_clone(m, nullptr), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_repair_options_init(nullptr, sizeof(mf_repair_options)), MF_ERROR_NULL_ARGUMENT);
-    EXPECT_EQ(mf_mesh_counts(m, nullptr, nullptr), MF_OK);  // outputs are optional here
+    EXPECT_EQ(mf_mesh_get_counts(m, nullptr, nullptr), MF_OK);  // outputs are optional here
     mf_mesh_destroy(m);
 }
 
+// The one rule of output arrays (README, "The C API"): capacity at least the
+// result, the result written at the start, a short array an error that writes
+// nothing, NULL an output not wanted.
 TEST(CApi, OutputBuffersMustFit) {
     mf_mesh* m = square();
-    double out[12];
+    double out[15];
+    std::fill(std::begin(out), std::end(out), -7.0);
     EXPECT_EQ(mf_mesh_get_vertices(m, mf_points_buffer{out, 3, 24, 8, MF_SCALAR_FLOAT64}), MF_ERROR_BUFFER_TOO_SMALL);
-    EXPECT_EQ(mf_mesh_get_vertices(m, mf_points_buffer{out, 5, 24, 8, MF_SCALAR_FLOAT64}), MF_ERROR_INVALID_ARGUMENT);
-    EXPECT_EQ(mf_mesh_get_vertices(m, mf_points_buffer{nullptr, 4, 24, 8, MF_SCALAR_FLOAT64}), MF_ERROR_NULL_ARGUMENT);
-    EXPECT_EQ(mf_mesh_get_vertices(m, mf_points_buffer{out, 4, 24, 8, MF_SCALAR_FLOAT64}), MF_OK);
-    EXPECT_EQ(0, std::memcmp(out, kSquare, sizeof out));
+    EXPECT_EQ(out[0], -7.0);
+    EXPECT_EQ(mf_mesh_get_vertices(m, mf_points_buffer{nullptr, 4, 24, 8, MF_SCALAR_FLOAT64}), MF_OK);
+    EXPECT_EQ(mf_mesh_get_vertices(m, mf_points_buffer{out, 5, 24, 8, MF_SCALAR_FLOAT64}), MF_OK);
+    EXPECT_EQ(0, std::memcmp(out, kSquare, sizeof kSquare));
+    EXPECT_EQ(out[12], -7.0);  // room past the result is left alone
     float f[16];  // PCL-like: 16-byte stride
     EXPECT_EQ(mf_mesh_get_vertices(m, mf_points_buffer{f, 4, 16, 4, MF_SCALAR_FLOAT32}), MF_OK);
     EXPECT_EQ(f[8], 1.0f);
@@ -142,7 +149,7 @@ TEST(CApi, OutputBuffersMustFit) {
     EXPECT_EQ(0, std::memcmp(tri, kTris, sizeof tri));
     double areas[2];
     EXPECT_EQ(mf_mesh_face_areas(m, areas, 1), MF_ERROR_BUFFER_TOO_SMALL);
-    EXPECT_EQ(mf_mesh_face_areas(m, nullptr, 2), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_mesh_face_areas(m, nullptr, 0), MF_OK);
     EXPECT_EQ(mf_mesh_face_areas(m, areas, 2), MF_OK);
     EXPECT_DOUBLE_EQ(areas[0] + areas[1], 1.0);
     double va[4];
@@ -175,15 +182,18 @@ TEST(CApi, SetVerticesKeepsTheMeshOnError) {
 TEST(CApi, SizeQueriesThenFill) {
     mf_mesh* m = square();
     std::size_t loops = 0, verts = 0;
-    EXPECT_EQ(mf_mesh_boundary_loops(m, nullptr, 0, nullptr, 0, nullptr, &verts), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_mesh_boundary_loops(m, nullptr, 0, nullptr, 0, nullptr, &verts), MF_OK);  // counts optional
+    EXPECT_EQ(verts, 4u);
     ASSERT_EQ(mf_mesh_boundary_loops(m, nullptr, 0, nullptr, 0, &loops, &verts), MF_OK);
     EXPECT_EQ(loops, 1u);
     EXPECT_EQ(verts, 4u);
-    std::size_t offsets[2];
+    std::size_t offsets[2] = {99, 99};
     std::uint32_t loop[4];
     EXPECT_EQ(mf_mesh_boundary_loops(m, offsets, 1, loop, 4, &loops, &verts), MF_ERROR_BUFFER_TOO_SMALL);
     EXPECT_EQ(mf_mesh_boundary_loops(m, offsets, 2, loop, 3, &loops, &verts), MF_ERROR_BUFFER_TOO_SMALL);
-    EXPECT_EQ(mf_mesh_boundary_loops(m, offsets, 2, nullptr, 4, &loops, &verts), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(offsets[1], 99u);  // one short array: none written
+    EXPECT_EQ(mf_mesh_boundary_loops(m, offsets, 2, nullptr, 4, &loops, &verts), MF_OK);  // offsets only
+    EXPECT_EQ(offsets[1], 4u);
     ASSERT_EQ(mf_mesh_boundary_loops(m, offsets, 2, loop, 4, &loops, &verts), MF_OK);
     EXPECT_EQ(offsets[1], 4u);
     EXPECT_EQ(loop[0], 0u);
@@ -191,8 +201,7 @@ TEST(CApi, SizeQueriesThenFill) {
 
     std::size_t rows = 0, nnz = 0;
     EXPECT_EQ(mf_mesh_laplacian(m, 5, nullptr, 0, nullptr, nullptr, 0, &rows, &nnz), MF_ERROR_INVALID_ARGUMENT);
-    EXPECT_EQ(mf_mesh_laplacian(m, MF_LAPLACIAN_COTANGENT, nullptr, 0, nullptr, nullptr, 0, nullptr, &nnz),
-              MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_mesh_laplacian(m, MF_LAPLACIAN_COTANGENT, nullptr, 0, nullptr, nullptr, 0, nullptr, &nnz), MF_OK);
     ASSERT_EQ(mf_mesh_laplacian(m, MF_LAPLACIAN_COTANGENT, nullptr, 0, nullptr, nullptr, 0, &rows, &nnz), MF_OK);
     EXPECT_EQ(rows, 4u);
     EXPECT_EQ(nnz, 4u + 2 * 5u);

@@ -197,7 +197,7 @@ TEST(Model, BadInputGetsStatusAndMessage) {
     auto small = morphface::Mesh::load(std::string(MORPHFACE_SOURCE_DIR) + "/data/template/ict_neutral.ply");
     EXPECT_EQ(fit, nullptr);
     double sd[3];
-    EXPECT_EQ(mf_model_standard_deviations(model.get(), sd, 3, nullptr, 0), MF_ERROR_BUFFER_TOO_SMALL);
+    EXPECT_EQ(mf_model_get_standard_deviations(model.get(), sd, 3, nullptr, 0), MF_ERROR_BUFFER_TOO_SMALL);
     const char* id[] = {"a"};
     const char* ex[] = {"smile"};
     const mf_mesh* ms[] = {small.get()};
@@ -225,13 +225,13 @@ TEST(Model, BadInputGetsStatusAndMessage) {
     const std::uint32_t some[] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
     ASSERT_EQ(mf_model_fit(model.get(), mesh.get(), some, 10, nullptr, &fit), MF_OK);
     double one[1];
-    EXPECT_EQ(mf_fit_coefficients(fit, one, 1, nullptr, 0, nullptr, nullptr), MF_ERROR_BUFFER_TOO_SMALL);
-    EXPECT_EQ(mf_fit_vertex_sd(fit, one, 1), MF_ERROR_BUFFER_TOO_SMALL);
-    EXPECT_EQ(mf_fit_vertex_sd(fit, nullptr, 9409), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_fit_get_coefficients(fit, one, 1, nullptr, 0, nullptr, nullptr), MF_ERROR_BUFFER_TOO_SMALL);
+    EXPECT_EQ(mf_fit_get_vertex_sd(fit, one, 1), MF_ERROR_BUFFER_TOO_SMALL);
+    EXPECT_EQ(mf_fit_get_vertex_sd(fit, nullptr, 0), MF_OK) << "NULL: not wanted";
     mf_fit_summary summary{};
     EXPECT_EQ(mf_fit_get_summary(fit, &summary), MF_ERROR_INVALID_ARGUMENT) << "struct_size unset";
-    EXPECT_EQ(mf_fit_mesh(fit, nullptr), MF_ERROR_NULL_ARGUMENT);
-    EXPECT_EQ(mf_fit_mesh(nullptr, &out), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_fit_get_mesh(fit, nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_fit_get_mesh(nullptr, &out), MF_ERROR_NULL_ARGUMENT);
     mf_fit_destroy(fit);
     mf_model_destroy(nullptr);
     mf_fit_destroy(nullptr);

@@ -42,15 +42,15 @@ TEST(Register, CApiGivesTheSameMeshAsTheRustPath) {
     std::vector<double> dist(ours.size());
     mf_registration* raw = nullptr;
     ASSERT_EQ(mf_register(templ.get(), scan.get(), morphface::points_view(lm), nullptr, &raw), MF_OK);
-    EXPECT_EQ(mf_registration_vertices(raw, flags.data(), dist.data(), flags.size() - 1), MF_ERROR_BUFFER_TOO_SMALL);
-    ASSERT_EQ(mf_registration_vertices(raw, flags.data(), dist.data(), flags.size()), MF_OK);
+    EXPECT_EQ(mf_registration_get_vertices(raw, flags.data(), dist.data(), flags.size() - 1), MF_ERROR_BUFFER_TOO_SMALL);
+    ASSERT_EQ(mf_registration_get_vertices(raw, flags.data(), dist.data(), flags.size()), MF_OK);
     std::size_t count = 0;
     for (std::size_t i = 0; i < flags.size(); ++i) {
         count += flags[i];
         ASSERT_TRUE(dist[i] >= 0.0);
     }
     EXPECT_EQ(count, m.corresponded);
-    EXPECT_EQ(mf_registration_vertices(raw, nullptr, nullptr, flags.size()), MF_OK) << "both outputs optional";
+    EXPECT_EQ(mf_registration_get_vertices(raw, nullptr, nullptr, flags.size()), MF_OK) << "both outputs optional";
     mf_registration_metrics small{};
     small.struct_size = 2;  // unset: not even struct_size itself
     EXPECT_EQ(mf_registration_get_metrics(raw, &small), MF_ERROR_INVALID_ARGUMENT);
@@ -59,10 +59,10 @@ TEST(Register, CApiGivesTheSameMeshAsTheRustPath) {
     EXPECT_EQ(small.iod, 0.0);
     mf_mesh* tm = nullptr;
     std::size_t nl = 0;
-    ASSERT_EQ(mf_template_mesh(templ.get(), &tm, &nl), MF_OK);
+    ASSERT_EQ(mf_template_get_mesh(templ.get(), &tm, &nl), MF_OK);
     EXPECT_EQ(nl, 68u);
     std::size_t tv = 0;
-    ASSERT_EQ(mf_mesh_counts(tm, &tv, nullptr), MF_OK);
+    ASSERT_EQ(mf_mesh_get_counts(tm, &tv, nullptr), MF_OK);
     EXPECT_EQ(tv, ours.size());
     mf_mesh_destroy(tm);
     mf_registration_destroy(raw);
@@ -166,9 +166,11 @@ TEST(Register, WithoutLandmarks) {
     std::printf("  detected landmarks: %d shown, %.2f %% IOD from the annotation\n", n, 100.0 * sum / n / iod);
     EXPECT_GT(n, 40);
     EXPECT_LT(sum / n, 0.1 * iod);
+    // Too short an array is refused before the search, and nothing is written.
+    found[0] = -7.0;
     EXPECT_EQ(mf_detect_landmarks(templ.get(), scan.get(), found.data(), nullptr, lm.size() - 1),
-              MF_ERROR_INVALID_ARGUMENT);
-    EXPECT_EQ(mf_detect_landmarks(templ.get(), scan.get(), nullptr, nullptr, lm.size()), MF_ERROR_NULL_ARGUMENT);
+              MF_ERROR_BUFFER_TOO_SMALL);
+    EXPECT_EQ(found[0], -7.0);
     EXPECT_EQ(mf_detect_landmarks(nullptr, scan.get(), found.data(), nullptr, lm.size()), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_detect_landmarks(templ.get(), nullptr, found.data(), nullptr, lm.size()), MF_ERROR_NULL_ARGUMENT);
 
@@ -178,7 +180,7 @@ TEST(Register, WithoutLandmarks) {
     mf_registration* raw = nullptr;
     ASSERT_EQ(mf_register(templ.get(), scan.get(), none, nullptr, &raw), MF_OK);
     mf_mesh* result = nullptr;
-    ASSERT_EQ(mf_registration_mesh(raw, &result), MF_OK);
+    ASSERT_EQ(mf_registration_get_mesh(raw, &result), MF_OK);
     const morphface::Mesh ours(result);
     mf_registration_destroy(raw);
     const auto out = (std::filesystem::temp_directory_path() / ("morphface-free-" + std::to_string(::getpid()) + ".ply")).string();
@@ -226,9 +228,9 @@ TEST(Register, BadInput) {
     mf_registration_destroy(nullptr);
     mf_registration_metrics m{};
     EXPECT_EQ(mf_registration_get_metrics(nullptr, &m), MF_ERROR_NULL_ARGUMENT);
-    EXPECT_EQ(mf_registration_vertices(nullptr, nullptr, nullptr, 0), MF_ERROR_NULL_ARGUMENT);
-    EXPECT_EQ(mf_registration_mesh(nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
-    EXPECT_EQ(mf_template_mesh(nullptr, nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_registration_get_vertices(nullptr, nullptr, nullptr, 0), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_registration_get_mesh(nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_template_get_mesh(nullptr, nullptr, nullptr), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_registration_options_init(nullptr, sizeof(mf_registration_options)), MF_ERROR_NULL_ARGUMENT);
     EXPECT_EQ(mf_template_create_default(nullptr), MF_ERROR_NULL_ARGUMENT);
 }

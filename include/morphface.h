@@ -935,11 +935,21 @@ mf_status mf_mesh_save(const struct mf_mesh *mesh, const char *path, uint32_t fl
  * # Safety
  * `mesh` a valid handle; outputs NULL or writable.
  */
-mf_status mf_mesh_counts(const struct mf_mesh *mesh, size_t *vertices, size_t *triangles);
+mf_status mf_mesh_get_counts(const struct mf_mesh *mesh, size_t *vertices, size_t *triangles);
 
 /**
- * Copies the vertex positions into `out`, whose `count` must equal the
- * vertex count (`MF_ERROR_BUFFER_TOO_SMALL` when smaller).
+ * Deprecated (until 1.0): the former name of `mf_mesh_get_counts`.
+ *
+ * # Safety
+ * As for `mf_mesh_get_counts`.
+ */
+MF_DEPRECATED("use mf_mesh_get_counts")
+mf_status mf_mesh_counts(const struct mf_mesh *mesh,
+                         size_t *vertices,
+                         size_t *triangles);
+
+/**
+ * Copies the vertex positions into `out` (`count` at least the vertex count).
  *
  * # Safety
  * `mesh` a valid handle; `out` as documented in `mf_points_buffer`.
@@ -956,7 +966,7 @@ mf_status mf_mesh_get_vertices(const struct mf_mesh *mesh, struct mf_points_buff
 mf_status mf_mesh_set_vertices(struct mf_mesh *mesh, struct mf_points_view vertices);
 
 /**
- * Copies the triangles into `out`, whose `count` must equal the triangle count.
+ * Copies the triangles into `out` (`count` at least the triangle count).
  *
  * # Safety
  * `mesh` a valid handle; `out` as documented in `mf_indices_buffer`.
@@ -1007,7 +1017,7 @@ mf_status mf_mesh_repair(struct mf_mesh *mesh,
                          struct mf_repair_report *report);
 
 /**
- * Unit vertex normals into `out` (`count` = vertex count). Vertices without
+ * Unit vertex normals into `out` (`count` at least the vertex count). Vertices without
  * a proper incident triangle get (0, 0, 0). The mesh must be valid.
  *
  * # Safety
@@ -1018,7 +1028,7 @@ mf_status mf_mesh_vertex_normals(const struct mf_mesh *mesh,
                                  struct mf_points_buffer out);
 
 /**
- * Unit face normals (right-hand rule) into `out` (`count` = triangle count);
+ * Unit face normals (right-hand rule) into `out` (`count` at least the triangle count);
  * (0, 0, 0) for degenerate triangles.
  *
  * # Safety
@@ -1027,7 +1037,7 @@ mf_status mf_mesh_vertex_normals(const struct mf_mesh *mesh,
 mf_status mf_mesh_face_normals(const struct mf_mesh *mesh, struct mf_points_buffer out);
 
 /**
- * Triangle areas (squared mesh units) into `out[count]`, `count` = triangle count.
+ * Triangle areas (squared mesh units) into `out[count]`, `count` at least the triangle count.
  *
  * # Safety
  * `mesh` a valid handle; `out` writable for `count` doubles.
@@ -1036,7 +1046,7 @@ mf_status mf_mesh_face_areas(const struct mf_mesh *mesh, double *out, size_t cou
 
 /**
  * Lumped vertex areas (the diagonal of the mass matrix) into `out[count]`,
- * `count` = vertex count.
+ * `count` at least the vertex count.
  *
  * # Safety
  * `mesh` a valid handle; `out` writable for `count` doubles.
@@ -1050,7 +1060,7 @@ mf_status mf_mesh_vertex_areas(const struct mf_mesh *mesh,
  * Axis-aligned bounding box of the vertices into `min[3]` and `max[3]`.
  *
  * # Safety
- * `mesh` a valid handle; `min`, `max` writable for 3 doubles each.
+ * `mesh` a valid handle; `min`, `max` NULL (not wanted) or writable for 3 doubles each.
  */
 mf_status mf_mesh_bounding_box(const struct mf_mesh *mesh, double *min, double *max);
 
@@ -1072,8 +1082,8 @@ mf_status mf_mesh_mean_edge_length(const struct mf_mesh *mesh, double *out);
 mf_status mf_mesh_topology(const struct mf_mesh *mesh, struct mf_topology_info *out);
 
 /**
- * Connected component of every vertex into `labels[count]` (`count` =
- * vertex count; component 0 is the largest by triangle count), and the
+ * Connected component of every vertex into `labels[count]` (`count` at
+ * least the vertex count; component 0 is the largest by triangle count), and the
  * number of components into `*component_count` (may be NULL).
  *
  * # Safety
@@ -1222,6 +1232,19 @@ mf_status mf_model_get_info(const struct mf_model *model, struct mf_model_info *
  * # Safety
  * `model` valid; arrays NULL or writable for their counts.
  */
+mf_status mf_model_get_standard_deviations(const struct mf_model *model,
+                                           double *identity,
+                                           size_t identity_count,
+                                           double *expression,
+                                           size_t expression_count);
+
+/**
+ * Deprecated (until 1.0): the former name of `mf_model_get_standard_deviations`.
+ *
+ * # Safety
+ * As for `mf_model_get_standard_deviations`.
+ */
+MF_DEPRECATED("use mf_model_get_standard_deviations")
 mf_status mf_model_standard_deviations(const struct mf_model *model,
                                        double *identity,
                                        size_t identity_count,
@@ -1296,7 +1319,7 @@ mf_status mf_model_fit(const struct mf_model *model,
  * Reconstructs the unobserved part of a registered face: fits on the
  * `observed` vertices (e.g. the registration's corresponded ones) and
  * replaces the others with the model, blended over `blend_rings` rings of
- * vertices at the seam. `mf_fit_mesh` then gives the reconstruction.
+ * vertices at the seam. `mf_fit_get_mesh` then gives the reconstruction.
  *
  * # Safety
  * Handles valid; `observed` holds `observed_count` entries; `out` writable.
@@ -1323,7 +1346,17 @@ void mf_fit_destroy(struct mf_fit *fit);
  * # Safety
  * `fit` valid; `out` writable.
  */
-mf_status mf_fit_mesh(const struct mf_fit *fit, struct mf_mesh **out);
+mf_status mf_fit_get_mesh(const struct mf_fit *fit, struct mf_mesh **out);
+
+/**
+ * Deprecated (until 1.0): the former name of `mf_fit_get_mesh`.
+ *
+ * # Safety
+ * As for `mf_fit_get_mesh`.
+ */
+MF_DEPRECATED("use mf_fit_get_mesh")
+mf_status mf_fit_mesh(const struct mf_fit *fit,
+                      struct mf_mesh **out);
 
 /**
  * The fitted coefficients (standard deviations). `*identity_needed` and
@@ -1333,6 +1366,21 @@ mf_status mf_fit_mesh(const struct mf_fit *fit, struct mf_mesh **out);
  * # Safety
  * `fit` valid; arrays NULL or writable for their counts; counts NULL or writable.
  */
+mf_status mf_fit_get_coefficients(const struct mf_fit *fit,
+                                  double *identity,
+                                  size_t identity_count,
+                                  double *expression,
+                                  size_t expression_count,
+                                  size_t *identity_needed,
+                                  size_t *expression_needed);
+
+/**
+ * Deprecated (until 1.0): the former name of `mf_fit_get_coefficients`.
+ *
+ * # Safety
+ * As for `mf_fit_get_coefficients`.
+ */
+MF_DEPRECATED("use mf_fit_get_coefficients")
 mf_status mf_fit_coefficients(const struct mf_fit *fit,
                               double *identity,
                               size_t identity_count,
@@ -1348,7 +1396,18 @@ mf_status mf_fit_coefficients(const struct mf_fit *fit,
  * # Safety
  * `fit` valid; `out` writable for `count` entries.
  */
-mf_status mf_fit_vertex_sd(const struct mf_fit *fit, double *out, size_t count);
+mf_status mf_fit_get_vertex_sd(const struct mf_fit *fit, double *out, size_t count);
+
+/**
+ * Deprecated (until 1.0): the former name of `mf_fit_get_vertex_sd`.
+ *
+ * # Safety
+ * As for `mf_fit_get_vertex_sd`.
+ */
+MF_DEPRECATED("use mf_fit_get_vertex_sd")
+mf_status mf_fit_vertex_sd(const struct mf_fit *fit,
+                           double *out,
+                           size_t count);
 
 /**
  * The fit's residual, noise level and pose.
@@ -1396,6 +1455,17 @@ void mf_template_destroy(struct mf_template *template_);
  * # Safety
  * `template` valid; outputs NULL or writable.
  */
+mf_status mf_template_get_mesh(const struct mf_template *template_,
+                               struct mf_mesh **mesh,
+                               size_t *landmarks);
+
+/**
+ * Deprecated (until 1.0): the former name of `mf_template_get_mesh`.
+ *
+ * # Safety
+ * As for `mf_template_get_mesh`.
+ */
+MF_DEPRECATED("use mf_template_get_mesh")
 mf_status mf_template_mesh(const struct mf_template *template_,
                            struct mf_mesh **mesh,
                            size_t *landmarks);
@@ -1445,10 +1515,10 @@ mf_status mf_register(const struct mf_template *template_,
 
 /**
  * Finds the face in `scan` (any frame, orientation and unit) and writes the
- * template's landmarks on it, in the scan's frame and units: `count` must be
- * the template's landmark count (68 for the built-in one); `points` receives
- * `3 * count` doubles (x, y, z per landmark, NaN where the scan does not show
- * it), `confidence` (may be NULL) `count` values in [0, 1]. The template's
+ * template's landmarks on it, in the scan's frame and units: `count` is the
+ * capacity in landmarks, at least the template's landmark count (68 for the
+ * built-in one); `points` receives 3 doubles per landmark (x, y, z per landmark, NaN where the scan does not show
+ * it), `confidence` (may be NULL) one value per landmark in [0, 1]. The template's
  * shape prior (the built-in ICT prior for templates of its topology) is
  * fitted to read them off; a template without one is placed rigidly.
  * `MF_ERROR_NO_OVERLAP` when the scan shows no face or more than one.
@@ -1477,17 +1547,40 @@ void mf_registration_destroy(struct mf_registration *registration);
  * # Safety
  * `registration` valid; `out` writable.
  */
-mf_status mf_registration_mesh(const struct mf_registration *registration, struct mf_mesh **out);
+mf_status mf_registration_get_mesh(const struct mf_registration *registration,
+                                   struct mf_mesh **out);
+
+/**
+ * Deprecated (until 1.0): the former name of `mf_registration_get_mesh`.
+ *
+ * # Safety
+ * As for `mf_registration_get_mesh`.
+ */
+MF_DEPRECATED("use mf_registration_get_mesh")
+mf_status mf_registration_mesh(const struct mf_registration *registration,
+                               struct mf_mesh **out);
 
 /**
  * Per template vertex: `flags[i]` = 1 when vertex `i` has a valid
  * correspondence at the end (`v_corresp`), and `distances[i]` its distance
  * to the scan surface (scan units). Either array may be NULL; each holds
- * `count` = template vertex count entries.
+ * `count` entries, at least the template's vertex count.
  *
  * # Safety
  * `registration` valid; arrays NULL or writable for `count` entries.
  */
+mf_status mf_registration_get_vertices(const struct mf_registration *registration,
+                                       uint8_t *flags,
+                                       double *distances,
+                                       size_t count);
+
+/**
+ * Deprecated (until 1.0): the former name of `mf_registration_get_vertices`.
+ *
+ * # Safety
+ * As for `mf_registration_get_vertices`.
+ */
+MF_DEPRECATED("use mf_registration_get_vertices")
 mf_status mf_registration_vertices(const struct mf_registration *registration,
                                    uint8_t *flags,
                                    double *distances,
@@ -1544,7 +1637,7 @@ mf_status mf_similarity_from_landmarks_robust(struct mf_points_view src,
 mf_status mf_landmarks_check(struct mf_points_view points);
 
 /**
- * Applies a similarity to points: `out[i] = T(in[i])` (`out.count` = `in.count`;
+ * Applies a similarity to points: `out[i] = T(in[i])` (`out.count` at least `in.count`;
  * the two may be the same memory).
  *
  * # Safety
@@ -1685,7 +1778,7 @@ mf_status mf_correspondence_rules_default(struct mf_correspondence_rules *rules)
 /**
  * For every vertex of `template` (its current positions, with angle-weighted
  * normals), the correspondence on the scan under `rules` (NULL: defaults):
- * target points into `targets` (`count` = vertex count; written for
+ * target points into `targets` (`count` at least the vertex count; written for
  * rejected correspondences too, NaN where no closest point was found),
  * weights (0 when rejected), `MF_CORRESPONDENCE_*` statuses, and counts.
  * Every output may be NULL.
@@ -1704,7 +1797,7 @@ mf_status mf_find_correspondences(const struct mf_mesh *template_,
 /**
  * Evaluates barycentric locations on a mesh (a template's landmarks given
  * as triangle + barycentric coordinates): point `i` is
- * `Σ_k barycentric[3i+k] · vertex(triangles[i][k])`. `out.count` = `count`.
+ * `Σ_k barycentric[3i+k] · vertex(triangles[i][k])`. `out.count` at least `count`.
  *
  * # Safety
  * `mesh` valid; `triangles` and `barycentric` hold `count` and `3 count` entries.

@@ -139,12 +139,12 @@ public:
 
     std::size_t vertex_count() const {
         std::size_t v = 0;
-        check(mf_mesh_counts(h_, &v, nullptr));
+        check(mf_mesh_get_counts(h_, &v, nullptr));
         return v;
     }
     std::size_t triangle_count() const {
         std::size_t t = 0;
-        check(mf_mesh_counts(h_, nullptr, &t));
+        check(mf_mesh_get_counts(h_, nullptr, &t));
         return t;
     }
     std::vector<Point> vertices() const {
@@ -414,13 +414,13 @@ public:
     /** Template topology, in the scan's frame and units. */
     Mesh mesh() const {
         mf_mesh* m = nullptr;
-        check(mf_registration_mesh(h_, &m));
+        check(mf_registration_get_mesh(h_, &m));
         return Mesh(m);
     }
     /** v_corresp: one flag per template vertex. */
     std::vector<std::uint8_t> corresponded(std::size_t vertices) const {
         std::vector<std::uint8_t> f(vertices);
-        check(mf_registration_vertices(h_, f.data(), nullptr, f.size()));
+        check(mf_registration_get_vertices(h_, f.data(), nullptr, f.size()));
         return f;
     }
     mf_registration_metrics metrics() const {
@@ -467,20 +467,20 @@ public:
     /** The fitted (or reconstructed) face in the data's frame. */
     Mesh mesh() const {
         mf_mesh* m = nullptr;
-        check(mf_fit_mesh(h_, &m));
+        check(mf_fit_get_mesh(h_, &m));
         return Mesh(m);
     }
     Coefficients coefficients() const {
         std::size_t ni = 0, ne = 0;
-        check(mf_fit_coefficients(h_, nullptr, 0, nullptr, 0, &ni, &ne));
+        check(mf_fit_get_coefficients(h_, nullptr, 0, nullptr, 0, &ni, &ne));
         Coefficients c{std::vector<double>(ni), std::vector<double>(ne)};
-        check(mf_fit_coefficients(h_, c.identity.data(), ni, c.expression.data(), ne, nullptr, nullptr));
+        check(mf_fit_get_coefficients(h_, c.identity.data(), ni, c.expression.data(), ne, nullptr, nullptr));
         return c;
     }
     /** Posterior RMS uncertainty of every vertex (data units). */
     std::vector<double> vertex_sd(std::size_t vertices) const {
         std::vector<double> sd(vertices);
-        check(mf_fit_vertex_sd(h_, sd.data(), sd.size()));
+        check(mf_fit_get_vertex_sd(h_, sd.data(), sd.size()));
         return sd;
     }
     mf_fit_summary summary() const {

@@ -7,7 +7,7 @@ mod common;
 
 use common::{prior, template};
 
-use morphface::ffi::mesh::{mf_mesh, mf_mesh_counts, mf_mesh_create, mf_mesh_destroy, mf_mesh_set_vertices};
+use morphface::ffi::mesh::{mf_mesh, mf_mesh_create, mf_mesh_destroy, mf_mesh_get_counts, mf_mesh_set_vertices};
 use morphface::ffi::status::*;
 use morphface::ffi::views::{MF_INDEX_INT32, MF_INDEX_UINT32, MF_SCALAR_FLOAT64, mf_indices_view, mf_points_view};
 use morphface::io::{self, IoError, WriteOptions};
@@ -1027,13 +1027,13 @@ fn a_refused_call_leaves_handles_usable() {
         last_error()
     );
     let (mut v, mut t) = (0usize, 0usize);
-    assert_eq!(unsafe { mf_mesh_counts(h, &mut v, &mut t) }, MF_OK);
+    assert_eq!(unsafe { mf_mesh_get_counts(h, &mut v, &mut t) }, MF_OK);
     assert_eq!((v, t), (3, 1));
     assert_eq!(
-        unsafe { mf_mesh_counts(std::ptr::null(), &mut v, &mut t) },
+        unsafe { mf_mesh_get_counts(std::ptr::null(), &mut v, &mut t) },
         MF_ERROR_NULL_ARGUMENT
     );
     assert!(last_error().contains("mesh"), "{}", last_error());
-    assert_eq!(unsafe { mf_mesh_counts(h, &mut v, &mut t) }, MF_OK);
+    assert_eq!(unsafe { mf_mesh_get_counts(h, &mut v, &mut t) }, MF_OK);
     unsafe { mf_mesh_destroy(h) };
 }

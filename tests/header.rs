@@ -88,6 +88,35 @@ fn header_exports_only_prefixed_names() {
     );
 }
 
+/// Every deprecated alias (kept until 1.0) names its replacement, which the
+/// header declares and which is not deprecated itself.
+#[test]
+fn deprecated_aliases_name_a_live_replacement() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let header = std::fs::read_to_string(root.join("include/morphface.h")).unwrap();
+    let lines: Vec<&str> = header.lines().collect();
+    let declared = |name: &str| {
+        lines
+            .iter()
+            .enumerate()
+            .any(|(i, l)| l.contains(&format!(" {name}(")) && !(i > 0 && lines[i - 1].starts_with("MF_DEPRECATED")))
+    };
+    let mut aliases = 0;
+    for (i, l) in lines.iter().enumerate() {
+        let Some(note) = l.strip_prefix("MF_DEPRECATED(\"use ") else {
+            continue;
+        };
+        aliases += 1;
+        let replacement: String = note.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+        let alias = lines[i + 1];
+        assert!(
+            declared(&replacement),
+            "`{alias}` points to `{replacement}`, which the header does not declare as a live function"
+        );
+    }
+    assert!(aliases >= 14, "found only {aliases} deprecated aliases");
+}
+
 /// The README's C++ quick start is `cpp_tests/readme_quick_start.cpp`
 /// (which ctest builds and runs), line for line.
 #[test]

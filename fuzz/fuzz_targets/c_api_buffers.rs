@@ -207,7 +207,7 @@ fn check(status: mf_status) {
 
 fn mesh_calls(input: &mut Input, mesh: *mut mf_mesh) {
     let (mut nv, mut nt) = (0usize, 0usize);
-    check(unsafe { mf_mesh_counts(mesh, &mut nv, &mut nt) });
+    check(unsafe { mf_mesh_get_counts(mesh, &mut nv, &mut nt) });
     check(unsafe { mf_mesh_validate(mesh) });
     let mut normals = Points::output(input, nv);
     check(unsafe { mf_mesh_vertex_normals(mesh, input.u8() as i32 % 4, normals.buffer()) });

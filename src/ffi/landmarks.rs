@@ -1,6 +1,7 @@
 //! Landmark files.
 
-use super::status::{FfiError, MF_ERROR_BUFFER_TOO_SMALL, boundary, mf_status};
+use super::status::{FfiError, boundary, mf_status};
+use super::views::{OutArray, set_count};
 use super::{c_path, out_ptr};
 use crate::face;
 use crate::io::landmarks::read_landmarks;
@@ -23,25 +24,12 @@ pub unsafe extern "C" fn mf_landmarks_load(
     count: *mut usize,
 ) -> mf_status {
     boundary(|| {
-        let count = out_ptr(count, "count")?;
         let path = unsafe { c_path(path, "path") }?;
         let l = read_landmarks(&path)?;
-        unsafe { *count = l.points.len() };
-        if xyz.is_null() {
-            return Ok(());
-        }
-        if capacity < l.points.len() {
-            return Err(FfiError::new(
-                MF_ERROR_BUFFER_TOO_SMALL,
-                format!("room for {capacity} landmarks, the file has {}", l.points.len()),
-            ));
-        }
-        for (i, p) in l.points.iter().enumerate() {
-            for a in 0..3 {
-                // SAFETY: the caller guarantees 3 * capacity doubles.
-                unsafe { *xyz.add(3 * i + a) = p[a] };
-            }
-        }
+        unsafe { set_count(count, l.points.len()) };
+        let xyz = OutArray::new(xyz, capacity.saturating_mul(3), "xyz (3 doubles per landmark)");
+        xyz.check(3 * l.points.len())?;
+        unsafe { xyz.write(l.points.iter().flat_map(|p| [p.x, p.y, p.z])) };
         Ok(())
     })
 }

@@ -1,13 +1,14 @@
 //! Mesh handles: creation from caller buffers, file I/O, validation,
 //! repair, geometry, topology and Laplacians.
 
-use super::status::{FfiError, MF_ERROR_BUFFER_TOO_SMALL, MF_ERROR_INVALID_MESH, boundary, mf_status};
+use super::handle::{borrow, borrow_mut, destroy, give};
+use super::status::{FfiError, MF_ERROR_INVALID_MESH, boundary, mf_status};
 use super::versioned::{self, versioned};
 use super::views::{
-    mf_indices_buffer, mf_indices_view, mf_points_buffer, mf_points_view, read_points, read_triangles, write_points,
-    write_triangles,
+    OutArray, mf_indices_buffer, mf_indices_view, mf_points_buffer, mf_points_view, read_points, read_triangles,
+    set_count, write_points, write_triangles,
 };
-use super::{c_path, out_ptr, reference, reference_mut};
+use super::{c_path, out_ptr};
 use crate::io::{WriteOptions, read_mesh, write_mesh};
 use crate::mesh::TriMesh;
 use crate::mesh::geometry::{self, NormalWeighting};
@@ -101,6 +102,27 @@ pub struct mf_repair_report {
     pub unreferenced_vertices_removed: usize,
 }
 
+impl From<&RepairReport> for mf_repair_report {
+    fn from(r: &RepairReport) -> Self {
+        mf_repair_report {
+            struct_size: 0,
+            vertices_in: r.vertices_in,
+            triangles_in: r.triangles_in,
+            vertices_out: r.vertices_out,
+            triangles_out: r.triangles_out,
+            non_finite_vertices_removed: r.non_finite_vertices_removed,
+            merged_vertices: r.merged_vertices,
+            degenerate_triangles_removed: r.degenerate_triangles_removed,
+            duplicate_triangles_removed: r.duplicate_triangles_removed,
+            non_manifold_edges: r.non_manifold_edges,
+            triangles_detached: r.triangles_detached,
+            non_manifold_vertices_split: r.non_manifold_vertices_split,
+            vertices_added: r.vertices_added,
+            unreferenced_vertices_removed: r.unreferenced_vertices_removed,
+        }
+    }
+}
+
 /// Connectivity counts of a mesh, see `mf_mesh_topology`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default)]
@@ -139,13 +161,6 @@ fn laplacian_kind(k: mf_laplacian_kind) -> Result<LaplacianKind, FfiError> {
     }
 }
 
-fn new_handle(out: *mut *mut mf_mesh, mesh: TriMesh) -> Result<(), FfiError> {
-    let out = out_ptr(out, "out")?;
-    // SAFETY: out was checked non-NULL.
-    unsafe { *out = Box::into_raw(Box::new(mf_mesh { mesh })) };
-    Ok(())
-}
-
 /// Creates a mesh from vertex positions and triangles, copying both. The
 /// mesh is validated: at least one vertex and one triangle, every index
 /// below the vertex count, every coordinate finite (`MF_ERROR_INVALID_MESH`
@@ -166,7 +181,7 @@ pub unsafe extern "C" fn mf_mesh_create(
         let triangles = unsafe { read_triangles(&triangles, "triangles") }?;
         let mesh = TriMesh::new(positions, triangles);
         mesh.validate()?;
-        new_handle(out, mesh)
+        give(out, mf_mesh { mesh })
     })
 }
 
@@ -176,9 +191,7 @@ pub unsafe extern "C" fn mf_mesh_create(
 /// `mesh` must be NULL or a handle not yet destroyed.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_destroy(mesh: *mut mf_mesh) {
-    if !mesh.is_null() {
-        let _ = std::panic::catch_unwind(|| drop(unsafe { Box::from_raw(mesh) }));
-    }
+    unsafe { destroy(mesh) }
 }
 
 /// Creates an independent copy of a mesh.
@@ -188,8 +201,8 @@ pub unsafe extern "C" fn mf_mesh_destroy(mesh: *mut mf_mesh) {
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_clone(mesh: *const mf_mesh, out: *mut *mut mf_mesh) -> mf_status {
     boundary(|| {
-        let m = unsafe { reference(mesh, "mesh") }?;
-        new_handle(out, m.mesh.clone())
+        let m = unsafe { borrow(mesh, "mesh") }?;
+        give(out, mf_mesh { mesh: m.mesh.clone() })
     })
 }
 
@@ -206,7 +219,12 @@ pub unsafe extern "C" fn mf_mesh_load(path: *const c_char, out: *mut *mut mf_mes
     boundary(|| {
         out_ptr(out, "out")?;
         let path = unsafe { c_path(path, "path") }?;
-        new_handle(out, read_mesh(&path)?)
+        give(
+            out,
+            mf_mesh {
+                mesh: read_mesh(&path)?,
+            },
+        )
     })
 }
 
@@ -220,7 +238,7 @@ pub unsafe extern "C" fn mf_mesh_load(path: *const c_char, out: *mut *mut mf_mes
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_save(mesh: *const mf_mesh, path: *const c_char, flags: u32) -> mf_status {
     boundary(|| {
-        let m = unsafe { reference(mesh, "mesh") }?;
+        let m = unsafe { borrow(mesh, "mesh") }?;
         let path = unsafe { c_path(path, "path") }?;
         if flags & !(MF_SAVE_ASCII | MF_SAVE_FLOAT32) != 0 {
             return Err(FfiError::invalid(format!("unknown save flags 0x{flags:x}")));
@@ -238,13 +256,13 @@ pub unsafe extern "C" fn mf_mesh_save(mesh: *const mf_mesh, path: *const c_char,
 /// # Safety
 /// `mesh` a valid handle; outputs NULL or writable.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_mesh_counts(
+pub unsafe extern "C" fn mf_mesh_get_counts(
     mesh: *const mf_mesh,
     vertices: *mut usize,
     triangles: *mut usize,
 ) -> mf_status {
     boundary(|| {
-        let m = unsafe { reference(mesh, "mesh") }?;
+        let m = unsafe { borrow(mesh, "mesh") }?;
         unsafe {
             if !vertices.is_null() {
                 *vertices = m.mesh.vertex_count();
@@ -257,15 +275,28 @@ pub unsafe extern "C" fn mf_mesh_counts(
     })
 }
 
-/// Copies the vertex positions into `out`, whose `count` must equal the
-/// vertex count (`MF_ERROR_BUFFER_TOO_SMALL` when smaller).
+/// Deprecated (until 1.0): the former name of `mf_mesh_get_counts`.
+///
+/// # Safety
+/// As for `mf_mesh_get_counts`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_mesh_get_counts")]
+pub unsafe extern "C" fn mf_mesh_counts(
+    mesh: *const mf_mesh,
+    vertices: *mut usize,
+    triangles: *mut usize,
+) -> mf_status {
+    unsafe { mf_mesh_get_counts(mesh, vertices, triangles) }
+}
+
+/// Copies the vertex positions into `out` (`count` at least the vertex count).
 ///
 /// # Safety
 /// `mesh` a valid handle; `out` as documented in `mf_points_buffer`.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_get_vertices(mesh: *const mf_mesh, out: mf_points_buffer) -> mf_status {
     boundary(|| {
-        let m = unsafe { reference(mesh, "mesh") }?;
+        let m = unsafe { borrow(mesh, "mesh") }?;
         unsafe { write_points(&out, m.mesh.positions.iter().map(|p| [p.x, p.y, p.z]), "out") }
     })
 }
@@ -278,7 +309,7 @@ pub unsafe extern "C" fn mf_mesh_get_vertices(mesh: *const mf_mesh, out: mf_poin
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_set_vertices(mesh: *mut mf_mesh, vertices: mf_points_view) -> mf_status {
     boundary(|| {
-        let m = unsafe { reference_mut(mesh, "mesh") }?;
+        let m = unsafe { borrow_mut(mesh, "mesh") }?;
         let p = unsafe { read_points(&vertices, "vertices") }?;
         if p.len() != m.mesh.vertex_count() {
             return Err(FfiError::invalid(format!(
@@ -302,14 +333,14 @@ pub unsafe extern "C" fn mf_mesh_set_vertices(mesh: *mut mf_mesh, vertices: mf_p
     })
 }
 
-/// Copies the triangles into `out`, whose `count` must equal the triangle count.
+/// Copies the triangles into `out` (`count` at least the triangle count).
 ///
 /// # Safety
 /// `mesh` a valid handle; `out` as documented in `mf_indices_buffer`.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_get_triangles(mesh: *const mf_mesh, out: mf_indices_buffer) -> mf_status {
     boundary(|| {
-        let m = unsafe { reference(mesh, "mesh") }?;
+        let m = unsafe { borrow(mesh, "mesh") }?;
         unsafe { write_triangles(&out, &m.mesh.triangles, "out") }
     })
 }
@@ -321,7 +352,7 @@ pub unsafe extern "C" fn mf_mesh_get_triangles(mesh: *const mf_mesh, out: mf_ind
 /// `mesh` a valid handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_validate(mesh: *const mf_mesh) -> mf_status {
-    boundary(|| Ok(unsafe { reference(mesh, "mesh") }?.mesh.validate()?))
+    boundary(|| Ok(unsafe { borrow(mesh, "mesh") }?.mesh.validate()?))
 }
 
 /// The defaults: no merging; degenerate, duplicate and unreferenced
@@ -375,7 +406,7 @@ pub unsafe extern "C" fn mf_mesh_repair(
     report: *mut mf_repair_report,
 ) -> mf_status {
     boundary(|| {
-        let m = unsafe { reference_mut(mesh, "mesh") }?;
+        let m = unsafe { borrow_mut(mesh, "mesh") }?;
         let opts = if options.is_null() {
             RepairOptions::default()
         } else {
@@ -394,22 +425,7 @@ pub unsafe extern "C" fn mf_mesh_repair(
         let mut work = m.mesh.clone();
         let r: RepairReport = repair(&mut work, &opts)?;
         if !report.is_null() {
-            let value = mf_repair_report {
-                struct_size: 0,
-                vertices_in: r.vertices_in,
-                triangles_in: r.triangles_in,
-                vertices_out: r.vertices_out,
-                triangles_out: r.triangles_out,
-                non_finite_vertices_removed: r.non_finite_vertices_removed,
-                merged_vertices: r.merged_vertices,
-                degenerate_triangles_removed: r.degenerate_triangles_removed,
-                duplicate_triangles_removed: r.duplicate_triangles_removed,
-                non_manifold_edges: r.non_manifold_edges,
-                triangles_detached: r.triangles_detached,
-                non_manifold_vertices_split: r.non_manifold_vertices_split,
-                vertices_added: r.vertices_added,
-                unreferenced_vertices_removed: r.unreferenced_vertices_removed,
-            };
+            let value = mf_repair_report::from(&r);
             unsafe { versioned::write(report, value) }?;
         }
         m.mesh = work;
@@ -417,7 +433,7 @@ pub unsafe extern "C" fn mf_mesh_repair(
     })
 }
 
-/// Unit vertex normals into `out` (`count` = vertex count). Vertices without
+/// Unit vertex normals into `out` (`count` at least the vertex count). Vertices without
 /// a proper incident triangle get (0, 0, 0). The mesh must be valid.
 ///
 /// # Safety
@@ -429,7 +445,7 @@ pub unsafe extern "C" fn mf_mesh_vertex_normals(
     out: mf_points_buffer,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         let w = normal_weighting(weighting)?;
         m.validate()?;
         let n = geometry::vertex_normals(m, w);
@@ -437,7 +453,7 @@ pub unsafe extern "C" fn mf_mesh_vertex_normals(
     })
 }
 
-/// Unit face normals (right-hand rule) into `out` (`count` = triangle count);
+/// Unit face normals (right-hand rule) into `out` (`count` at least the triangle count);
 /// (0, 0, 0) for degenerate triangles.
 ///
 /// # Safety
@@ -445,39 +461,28 @@ pub unsafe extern "C" fn mf_mesh_vertex_normals(
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_face_normals(mesh: *const mf_mesh, out: mf_points_buffer) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         m.validate()?;
         let n = geometry::face_normals(m);
         unsafe { write_points(&out, n.iter().map(|v| [v.x, v.y, v.z]), "out") }
     })
 }
 
-/// Writes `values` to a caller array that must hold exactly that many.
-fn write_doubles(out: *mut f64, count: usize, values: &[f64], what: &str) -> Result<(), FfiError> {
-    if count > values.len() {
-        return Err(FfiError::invalid(format!(
-            "{what}: count is {count}, {} values are written",
-            values.len()
-        )));
-    }
-    copy_out(out, count, values, what)
-}
-
-/// Triangle areas (squared mesh units) into `out[count]`, `count` = triangle count.
+/// Triangle areas (squared mesh units) into `out[count]`, `count` at least the triangle count.
 ///
 /// # Safety
 /// `mesh` a valid handle; `out` writable for `count` doubles.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_face_areas(mesh: *const mf_mesh, out: *mut f64, count: usize) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         m.validate()?;
-        write_doubles(out, count, &geometry::face_areas(m), "out")
+        unsafe { OutArray::new(out, count, "out").fill(&geometry::face_areas(m)) }
     })
 }
 
 /// Lumped vertex areas (the diagonal of the mass matrix) into `out[count]`,
-/// `count` = vertex count.
+/// `count` at least the vertex count.
 ///
 /// # Safety
 /// `mesh` a valid handle; `out` writable for `count` doubles.
@@ -489,29 +494,32 @@ pub unsafe extern "C" fn mf_mesh_vertex_areas(
     count: usize,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         let kind = match kind {
             MF_AREAS_VORONOI => MassKind::Voronoi,
             MF_AREAS_BARYCENTRIC => MassKind::Barycentric,
             other => return Err(FfiError::invalid(format!("unknown area kind {other}"))),
         };
         m.validate()?;
-        write_doubles(out, count, &mass_diagonal(m, kind)?, "out")
+        unsafe { OutArray::new(out, count, "out").fill(&mass_diagonal(m, kind)?) }
     })
 }
 
 /// Axis-aligned bounding box of the vertices into `min[3]` and `max[3]`.
 ///
 /// # Safety
-/// `mesh` a valid handle; `min`, `max` writable for 3 doubles each.
+/// `mesh` a valid handle; `min`, `max` NULL (not wanted) or writable for 3 doubles each.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_bounding_box(mesh: *const mf_mesh, min: *mut f64, max: *mut f64) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         m.validate()?;
         let (lo, hi) = geometry::bounding_box(m).expect("a valid mesh has vertices");
-        write_doubles(min, 3, lo.coords.as_slice(), "min")?;
-        write_doubles(max, 3, hi.coords.as_slice(), "max")
+        unsafe {
+            OutArray::new(min, 3, "min").write(lo.coords.iter().copied());
+            OutArray::new(max, 3, "max").write(hi.coords.iter().copied());
+        }
+        Ok(())
     })
 }
 
@@ -522,10 +530,12 @@ pub unsafe extern "C" fn mf_mesh_bounding_box(mesh: *const mf_mesh, min: *mut f6
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_mean_edge_length(mesh: *const mf_mesh, out: *mut f64) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         m.validate()?;
         let value = geometry::mean_edge_length(m, &Edges::new(m));
-        write_doubles(out, 1, &[value], "out")
+        let out = out_ptr(out, "out")?;
+        unsafe { *out = value };
+        Ok(())
     })
 }
 
@@ -537,7 +547,7 @@ pub unsafe extern "C" fn mf_mesh_mean_edge_length(mesh: *const mf_mesh, out: *mu
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_mesh_topology(mesh: *const mf_mesh, out: *mut mf_topology_info) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         out_ptr(out, "out")?;
         m.validate_indices()?;
         let edges = Edges::new(m);
@@ -556,8 +566,8 @@ pub unsafe extern "C" fn mf_mesh_topology(mesh: *const mf_mesh, out: *mut mf_top
     })
 }
 
-/// Connected component of every vertex into `labels[count]` (`count` =
-/// vertex count; component 0 is the largest by triangle count), and the
+/// Connected component of every vertex into `labels[count]` (`count` at
+/// least the vertex count; component 0 is the largest by triangle count), and the
 /// number of components into `*component_count` (may be NULL).
 ///
 /// # Safety
@@ -570,34 +580,13 @@ pub unsafe extern "C" fn mf_mesh_components(
     component_count: *mut usize,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         m.validate_indices()?;
         let c = topology::connected_components(m);
-        copy_out(labels, count, &c.vertex_component, "labels")?;
-        if !component_count.is_null() {
-            unsafe { *component_count = c.count() };
-        }
+        unsafe { OutArray::new(labels, count, "labels").fill(&c.vertex_component) }?;
+        unsafe { set_count(component_count, c.count()) };
         Ok(())
     })
-}
-
-/// Copies `values` into a caller array of `count` elements (`what` names it
-/// in the errors): `MF_ERROR_BUFFER_TOO_SMALL` when it is short, NULL allowed
-/// only when there is nothing to copy.
-pub(crate) fn copy_out<T: Copy>(out: *mut T, count: usize, values: &[T], what: &str) -> Result<(), FfiError> {
-    if count < values.len() {
-        return Err(FfiError::new(
-            MF_ERROR_BUFFER_TOO_SMALL,
-            format!("{what}: room for {count} values, {} needed", values.len()),
-        ));
-    }
-    if values.is_empty() {
-        return Ok(());
-    }
-    let out = out_ptr(out, what)?;
-    // SAFETY: the caller guarantees `count >= values.len()` writable elements.
-    unsafe { std::ptr::copy_nonoverlapping(values.as_ptr(), out, values.len()) };
-    Ok(())
 }
 
 /// Ordered boundary loops, in two steps. First call with `loop_offsets` and
@@ -621,9 +610,7 @@ pub unsafe extern "C" fn mf_mesh_boundary_loops(
     vertex_count: *mut usize,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
-        let loop_count = out_ptr(loop_count, "loop_count")?;
-        let vertex_count = out_ptr(vertex_count, "vertex_count")?;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         m.validate_indices()?;
         let loops = topology::boundary_loops(m);
         let mut offsets = vec![0usize];
@@ -633,14 +620,18 @@ pub unsafe extern "C" fn mf_mesh_boundary_loops(
             offsets.push(flat.len());
         }
         unsafe {
-            *loop_count = loops.len();
-            *vertex_count = flat.len();
+            set_count(loop_count, loops.len());
+            set_count(vertex_count, flat.len());
         }
-        if loop_offsets.is_null() && vertices.is_null() {
-            return Ok(());
+        let offsets_out = OutArray::new(loop_offsets, offsets_capacity, "loop_offsets");
+        let vertices_out = OutArray::new(vertices, vertices_capacity, "vertices");
+        offsets_out.check(offsets.len())?;
+        vertices_out.check(flat.len())?;
+        unsafe {
+            offsets_out.write(offsets);
+            vertices_out.write(flat);
         }
-        copy_out(loop_offsets, offsets_capacity, &offsets, "loop_offsets")?;
-        copy_out(vertices, vertices_capacity, &flat, "vertices")
+        Ok(())
     })
 }
 
@@ -668,27 +659,25 @@ pub unsafe extern "C" fn mf_mesh_laplacian(
     nnz: *mut usize,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         let kind = laplacian_kind(kind)?;
-        let rows = out_ptr(rows, "rows")?;
-        let nnz = out_ptr(nnz, "nnz")?;
         m.validate()?;
         let l = laplacian(m, kind)?;
         unsafe {
-            *rows = l.rows();
-            *nnz = l.nnz();
+            set_count(rows, l.rows());
+            set_count(nnz, l.nnz());
         }
-        if row_offsets.is_null() && columns.is_null() && values.is_null() {
-            return Ok(());
+        let offsets_out = OutArray::new(row_offsets, row_offsets_capacity, "row_offsets");
+        let columns_out = OutArray::new(columns, nnz_capacity, "columns");
+        let values_out = OutArray::new(values, nnz_capacity, "values");
+        offsets_out.check(l.rows() + 1)?;
+        columns_out.check(l.nnz())?;
+        values_out.check(l.nnz())?;
+        unsafe {
+            offsets_out.write(l.indptr().raw_storage().iter().copied());
+            columns_out.write(l.indices().iter().map(|&c| c as u32));
+            values_out.write(l.data().iter().copied());
         }
-        let cols: Vec<u32> = l.indices().iter().map(|&c| c as u32).collect();
-        copy_out(
-            row_offsets,
-            row_offsets_capacity,
-            l.indptr().raw_storage(),
-            "row_offsets",
-        )?;
-        copy_out(columns, nnz_capacity, &cols, "columns")?;
-        copy_out(values, nnz_capacity, l.data(), "values")
+        Ok(())
     })
 }

@@ -10,8 +10,12 @@
 //!   Outputs through `T** out` are written only on success.
 //! - Buffers passed in (views, arrays, strings) are borrowed for the call
 //!   only; the library never keeps a caller pointer.
-//! - Variable-size results are returned in two calls: a size query with NULL
-//!   arrays, then a call with arrays of at least that size.
+//! - Output arrays follow one rule (see [`views`]): a capacity, the result
+//!   written at the start, `MF_ERROR_BUFFER_TOO_SMALL` writing nothing when
+//!   short, NULL for an output not wanted, and a count output wherever the
+//!   size is not known in advance (a first call with NULL arrays sizes them).
+//! - Handles are created, borrowed and freed through `handle`; accessors
+//!   of what a handle holds are named `mf_<handle>_get_<what>`.
 //! - Units are those of the data (no rescaling); coordinates are
 //!   right-handed; triangles counter-clockwise around their normal.
 //! - Versioned structures start with `uint32_t struct_size`, the size the
@@ -21,6 +25,7 @@
 //!   one (a longer structure whose unknown fields are zero) works with this
 //!   library; see [`versioned`].
 
+pub(crate) mod handle;
 pub mod landmarks;
 pub mod mesh;
 pub mod model;
@@ -35,22 +40,6 @@ pub mod views;
 use status::FfiError;
 use std::ffi::{CStr, c_char};
 use std::path::PathBuf;
-
-/// Borrows a handle, or reports which argument was NULL.
-///
-/// # Safety
-/// `p` must be NULL or point to a live object.
-pub(crate) unsafe fn reference<'a, T>(p: *const T, name: &str) -> Result<&'a T, FfiError> {
-    unsafe { p.as_ref() }.ok_or_else(|| FfiError::null(name))
-}
-
-/// Borrows a handle mutably, or reports which argument was NULL.
-///
-/// # Safety
-/// `p` must be NULL or point to a live object not otherwise borrowed.
-pub(crate) unsafe fn reference_mut<'a, T>(p: *mut T, name: &str) -> Result<&'a mut T, FfiError> {
-    unsafe { p.as_mut() }.ok_or_else(|| FfiError::null(name))
-}
 
 /// Checks an output pointer.
 pub(crate) fn out_ptr<T>(p: *mut T, name: &str) -> Result<*mut T, FfiError> {

@@ -1,13 +1,15 @@
 //! The two-PCA morphable model: building, loading, saving, generating,
 //! fitting and reconstructing.
 
-use super::mesh::{copy_out, mf_mesh};
+use super::handle::{borrow, borrow_mut, destroy, give};
+use super::mesh::mf_mesh;
 
 use super::status::{
     FfiError, MF_ERROR_INVALID_ARGUMENT, MF_ERROR_NOT_CONVERGED, MF_ERROR_UNSUPPORTED, boundary, mf_status,
 };
 use super::versioned::{self, versioned};
-use super::{c_path, out_ptr, reference};
+use super::views::{OutArray, set_count};
+use super::{c_path, out_ptr};
 use crate::model::build::{BuildOptions, ExpressionOrigin, PcaMethod, TrainingFace, Truncation, build_model};
 use crate::model::fit::{FitOptions, ModelFit, fit_mesh};
 use crate::model::morphable::{Coefficients, ModelError, MorphableModel};
@@ -114,10 +116,6 @@ pub unsafe extern "C" fn mf_model_build_options_default(options: *mut mf_model_b
     unsafe { mf_model_build_options_init(options, std::mem::size_of::<mf_model_build_options>() as u32) }
 }
 
-fn new_model(out: *mut *mut mf_model, model: MorphableModel) {
-    unsafe { *out = Box::into_raw(Box::new(mf_model { model })) };
-}
-
 unsafe fn c_text(p: *const c_char, name: &str) -> Result<String, FfiError> {
     if p.is_null() {
         return Err(FfiError::null(name));
@@ -161,7 +159,7 @@ pub unsafe extern "C" fn mf_model_build(
         let mut list = Vec::with_capacity(count);
         let mut faces = Vec::with_capacity(count);
         for i in 0..count {
-            let m = unsafe { reference(*meshes.add(i), "meshes[i]") }?;
+            let m = unsafe { borrow(*meshes.add(i), "meshes[i]") }?;
             list.push(&m.mesh);
             faces.push(TrainingFace {
                 identity: unsafe { c_text(*identities.add(i), "identities[i]") }?,
@@ -213,8 +211,7 @@ pub unsafe extern "C" fn mf_model_build(
         }
         let load = |i: usize| -> Result<Vec<Point3<f64>>, ModelError> { Ok(list[i].positions.clone()) };
         let (model, _) = build_model(&faces, &load, triangles, Vec::new(), &opts)?;
-        new_model(out, model);
-        Ok(())
+        give(out, mf_model { model })
     })
 }
 
@@ -225,7 +222,7 @@ pub unsafe extern "C" fn mf_model_build(
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_model_set_landmarks(model: *mut mf_model, vertices: *const u32, count: usize) -> mf_status {
     boundary(|| {
-        let m = unsafe { super::reference_mut(model, "model") }?;
+        let m = unsafe { borrow_mut(model, "model") }?;
         if count > 0 && vertices.is_null() {
             return Err(FfiError::null("vertices"));
         }
@@ -256,8 +253,12 @@ pub unsafe extern "C" fn mf_model_load(path: *const c_char, out: *mut *mut mf_mo
     boundary(|| {
         let p = unsafe { c_path(path, "path") }?;
         let out = out_ptr(out, "out")?;
-        new_model(out, MorphableModel::load(p)?);
-        Ok(())
+        give(
+            out,
+            mf_model {
+                model: MorphableModel::load(p)?,
+            },
+        )
     })
 }
 
@@ -277,8 +278,12 @@ pub unsafe extern "C" fn mf_model_import_ict(
         let p = unsafe { c_path(path, "path") }?;
         let out = out_ptr(out, "out")?;
         let ict = crate::model::ict::IctModel::load(p)?;
-        new_model(out, MorphableModel::from_ict(&ict, expression_sd)?);
-        Ok(())
+        give(
+            out,
+            mf_model {
+                model: MorphableModel::from_ict(&ict, expression_sd)?,
+            },
+        )
     })
 }
 
@@ -289,7 +294,7 @@ pub unsafe extern "C" fn mf_model_import_ict(
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_model_save(model: *const mf_model, path: *const c_char) -> mf_status {
     boundary(|| {
-        let m = unsafe { reference(model, "model") }?;
+        let m = unsafe { borrow(model, "model") }?;
         let p = unsafe { c_path(path, "path") }?;
         m.model.save(p)?;
         Ok(())
@@ -302,9 +307,7 @@ pub unsafe extern "C" fn mf_model_save(model: *const mf_model, path: *const c_ch
 /// `model` NULL or a live handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_model_destroy(model: *mut mf_model) {
-    if !model.is_null() {
-        let _ = std::panic::catch_unwind(|| drop(unsafe { Box::from_raw(model) }));
-    }
+    unsafe { destroy(model) }
 }
 
 /// Sizes of a model. Set `struct_size`.
@@ -327,7 +330,7 @@ pub struct mf_model_info {
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_model_get_info(model: *const mf_model, out: *mut mf_model_info) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(model, "model") }?.model;
+        let m = &unsafe { borrow(model, "model") }?.model;
         let out = out_ptr(out, "out")?;
         let info = mf_model_info {
             struct_size: 0,
@@ -347,7 +350,7 @@ pub unsafe extern "C" fn mf_model_get_info(model: *const mf_model, out: *mut mf_
 /// # Safety
 /// `model` valid; arrays NULL or writable for their counts.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_model_standard_deviations(
+pub unsafe extern "C" fn mf_model_get_standard_deviations(
     model: *const mf_model,
     identity: *mut f64,
     identity_count: usize,
@@ -355,39 +358,44 @@ pub unsafe extern "C" fn mf_model_standard_deviations(
     expression_count: usize,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(model, "model") }?.model;
+        let m = &unsafe { borrow(model, "model") }?.model;
         let (i, e) = (m.identity.standard_deviations(), m.expression.standard_deviations());
-        unsafe {
-            write_pair(
-                identity,
-                identity_count,
-                expression,
-                expression_count,
-                [&i, &e],
-                "the model",
-            )
-        }
+        unsafe { write_pair(identity, identity_count, expression, expression_count, [&i, &e]) }
     })
 }
 
-/// Copies identity and expression values into caller arrays (either may be
-/// NULL, to skip), each of at least its vector's length; `what` names the
-/// source in the error.
+/// Deprecated (until 1.0): the former name of `mf_model_get_standard_deviations`.
+///
+/// # Safety
+/// As for `mf_model_get_standard_deviations`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_model_get_standard_deviations")]
+pub unsafe extern "C" fn mf_model_standard_deviations(
+    model: *const mf_model,
+    identity: *mut f64,
+    identity_count: usize,
+    expression: *mut f64,
+    expression_count: usize,
+) -> mf_status {
+    unsafe { mf_model_get_standard_deviations(model, identity, identity_count, expression, expression_count) }
+}
+
+/// Writes identity and expression values into the caller's two arrays
+/// (either may be NULL: not wanted), both checked before either is written.
 unsafe fn write_pair(
     identity: *mut f64,
     identity_count: usize,
     expression: *mut f64,
     expression_count: usize,
     values: [&[f64]; 2],
-    what: &str,
 ) -> Result<(), FfiError> {
-    for (dst, count, src, name) in [
-        (identity, identity_count, values[0], "identity"),
-        (expression, expression_count, values[1], "expression"),
-    ] {
-        if !dst.is_null() {
-            copy_out(dst, count, src, &format!("{name} (of {what})"))?;
-        }
+    let identity = OutArray::new(identity, identity_count, "identity");
+    let expression = OutArray::new(expression, expression_count, "expression");
+    identity.check(values[0].len())?;
+    expression.check(values[1].len())?;
+    unsafe {
+        identity.write(values[0].iter().copied());
+        expression.write(values[1].iter().copied());
     }
     Ok(())
 }
@@ -429,12 +437,11 @@ pub unsafe extern "C" fn mf_model_instance(
     out: *mut *mut mf_mesh,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(model, "model") }?.model;
+        let m = &unsafe { borrow(model, "model") }?.model;
         let out = out_ptr(out, "out")?;
         let c = unsafe { coefficients(identity, identity_count, expression, expression_count) }?;
         let mesh = m.mesh(&c)?;
-        unsafe { *out = Box::into_raw(Box::new(mf_mesh { mesh })) };
-        Ok(())
+        give(out, mf_mesh { mesh })
     })
 }
 
@@ -453,7 +460,7 @@ pub unsafe extern "C" fn mf_model_random_coefficients(
     expression_count: usize,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(model, "model") }?.model;
+        let m = &unsafe { borrow(model, "model") }?.model;
         let c = m.random_coefficients(seed);
         unsafe {
             write_pair(
@@ -462,7 +469,6 @@ pub unsafe extern "C" fn mf_model_random_coefficients(
                 expression,
                 expression_count,
                 [&c.identity, &c.expression],
-                "the model",
             )
         }
     })
@@ -576,28 +582,28 @@ pub unsafe extern "C" fn mf_model_fit(
     out: *mut *mut mf_fit,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(model, "model") }?.model;
-        let mesh = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(model, "model") }?.model;
+        let mesh = &unsafe { borrow(mesh, "mesh") }?.mesh;
         let out = out_ptr(out, "out")?;
         let opts = fit_options(options)?;
         let obs = unsafe { observed_list(observed, observed_count) }?;
         let fit = fit_mesh(m, &mesh.positions, obs.as_deref(), &opts)?;
         let positions = fit.positions.clone();
-        unsafe {
-            *out = Box::into_raw(Box::new(mf_fit {
+        give(
+            out,
+            mf_fit {
                 fit,
                 positions,
                 triangles: m.triangles.clone(),
-            }))
-        };
-        Ok(())
+            },
+        )
     })
 }
 
 /// Reconstructs the unobserved part of a registered face: fits on the
 /// `observed` vertices (e.g. the registration's corresponded ones) and
 /// replaces the others with the model, blended over `blend_rings` rings of
-/// vertices at the seam. `mf_fit_mesh` then gives the reconstruction.
+/// vertices at the seam. `mf_fit_get_mesh` then gives the reconstruction.
 ///
 /// # Safety
 /// Handles valid; `observed` holds `observed_count` entries; `out` writable.
@@ -612,20 +618,20 @@ pub unsafe extern "C" fn mf_model_reconstruct(
     out: *mut *mut mf_fit,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(model, "model") }?.model;
-        let mesh = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(model, "model") }?.model;
+        let mesh = &unsafe { borrow(mesh, "mesh") }?.mesh;
         let out = out_ptr(out, "out")?;
         let opts = fit_options(options)?;
         let obs = unsafe { observed_list(observed, observed_count) }?.ok_or_else(|| FfiError::null("observed"))?;
         let r = crate::apps::reconstruct_occluded(m, &mesh.positions, &obs, blend_rings as usize, &opts)?;
-        unsafe {
-            *out = Box::into_raw(Box::new(mf_fit {
+        give(
+            out,
+            mf_fit {
                 fit: r.fit,
                 positions: r.positions,
                 triangles: m.triangles.clone(),
-            }))
-        };
-        Ok(())
+            },
+        )
     })
 }
 
@@ -635,9 +641,7 @@ pub unsafe extern "C" fn mf_model_reconstruct(
 /// `fit` NULL or a live handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_fit_destroy(fit: *mut mf_fit) {
-    if !fit.is_null() {
-        let _ = std::panic::catch_unwind(|| drop(unsafe { Box::from_raw(fit) }));
-    }
+    unsafe { destroy(fit) }
 }
 
 /// The fitted (or reconstructed) face as a new mesh, in the data's frame.
@@ -645,14 +649,23 @@ pub unsafe extern "C" fn mf_fit_destroy(fit: *mut mf_fit) {
 /// # Safety
 /// `fit` valid; `out` writable.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_fit_mesh(fit: *const mf_fit, out: *mut *mut mf_mesh) -> mf_status {
+pub unsafe extern "C" fn mf_fit_get_mesh(fit: *const mf_fit, out: *mut *mut mf_mesh) -> mf_status {
     boundary(|| {
-        let f = unsafe { reference(fit, "fit") }?;
+        let f = unsafe { borrow(fit, "fit") }?;
         let out = out_ptr(out, "out")?;
         let mesh = crate::mesh::TriMesh::new(f.positions.clone(), f.triangles.clone());
-        unsafe { *out = Box::into_raw(Box::new(mf_mesh { mesh })) };
-        Ok(())
+        give(out, mf_mesh { mesh })
     })
+}
+
+/// Deprecated (until 1.0): the former name of `mf_fit_get_mesh`.
+///
+/// # Safety
+/// As for `mf_fit_get_mesh`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_fit_get_mesh")]
+pub unsafe extern "C" fn mf_fit_mesh(fit: *const mf_fit, out: *mut *mut mf_mesh) -> mf_status {
+    unsafe { mf_fit_get_mesh(fit, out) }
 }
 
 /// The fitted coefficients (standard deviations). `*identity_needed` and
@@ -662,7 +675,7 @@ pub unsafe extern "C" fn mf_fit_mesh(fit: *const mf_fit, out: *mut *mut mf_mesh)
 /// # Safety
 /// `fit` valid; arrays NULL or writable for their counts; counts NULL or writable.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_fit_coefficients(
+pub unsafe extern "C" fn mf_fit_get_coefficients(
     fit: *const mf_fit,
     identity: *mut f64,
     identity_count: usize,
@@ -672,14 +685,10 @@ pub unsafe extern "C" fn mf_fit_coefficients(
     expression_needed: *mut usize,
 ) -> mf_status {
     boundary(|| {
-        let c = &unsafe { reference(fit, "fit") }?.fit.coefficients;
+        let c = &unsafe { borrow(fit, "fit") }?.fit.coefficients;
         unsafe {
-            if !identity_needed.is_null() {
-                *identity_needed = c.identity.len();
-            }
-            if !expression_needed.is_null() {
-                *expression_needed = c.expression.len();
-            }
+            set_count(identity_needed, c.identity.len());
+            set_count(expression_needed, c.expression.len());
         }
         unsafe {
             write_pair(
@@ -688,10 +697,37 @@ pub unsafe extern "C" fn mf_fit_coefficients(
                 expression,
                 expression_count,
                 [&c.identity, &c.expression],
-                "the fit",
             )
         }
     })
+}
+
+/// Deprecated (until 1.0): the former name of `mf_fit_get_coefficients`.
+///
+/// # Safety
+/// As for `mf_fit_get_coefficients`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_fit_get_coefficients")]
+pub unsafe extern "C" fn mf_fit_coefficients(
+    fit: *const mf_fit,
+    identity: *mut f64,
+    identity_count: usize,
+    expression: *mut f64,
+    expression_count: usize,
+    identity_needed: *mut usize,
+    expression_needed: *mut usize,
+) -> mf_status {
+    unsafe {
+        mf_fit_get_coefficients(
+            fit,
+            identity,
+            identity_count,
+            expression,
+            expression_count,
+            identity_needed,
+            expression_needed,
+        )
+    }
 }
 
 /// The posterior standard deviation of every vertex (RMS distance from its
@@ -700,12 +736,21 @@ pub unsafe extern "C" fn mf_fit_coefficients(
 /// # Safety
 /// `fit` valid; `out` writable for `count` entries.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_fit_vertex_sd(fit: *const mf_fit, out: *mut f64, count: usize) -> mf_status {
+pub unsafe extern "C" fn mf_fit_get_vertex_sd(fit: *const mf_fit, out: *mut f64, count: usize) -> mf_status {
     boundary(|| {
-        let f = unsafe { reference(fit, "fit") }?;
-        let out = out_ptr(out, "out")?;
-        copy_out(out, count, &f.fit.vertex_sd, "out (one standard deviation per vertex)")
+        let f = unsafe { borrow(fit, "fit") }?;
+        unsafe { OutArray::new(out, count, "out").fill(&f.fit.vertex_sd) }
     })
+}
+
+/// Deprecated (until 1.0): the former name of `mf_fit_get_vertex_sd`.
+///
+/// # Safety
+/// As for `mf_fit_get_vertex_sd`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_fit_get_vertex_sd")]
+pub unsafe extern "C" fn mf_fit_vertex_sd(fit: *const mf_fit, out: *mut f64, count: usize) -> mf_status {
+    unsafe { mf_fit_get_vertex_sd(fit, out, count) }
 }
 
 /// Summary of a fit. Set `struct_size`.
@@ -722,6 +767,24 @@ pub struct mf_fit_summary {
     pub pose: [f64; 16],
 }
 
+impl From<&ModelFit> for mf_fit_summary {
+    fn from(f: &ModelFit) -> Self {
+        let m = f.pose.to_matrix();
+        let mut pose = [0.0; 16];
+        for r in 0..4 {
+            for c in 0..4 {
+                pose[4 * r + c] = m[(r, c)];
+            }
+        }
+        mf_fit_summary {
+            struct_size: 0,
+            rms_residual: f.rms_residual,
+            noise_sd: f.noise_sd,
+            pose,
+        }
+    }
+}
+
 versioned!(mf_model_build_options, mf_model_info, mf_fit_options, mf_fit_summary);
 
 /// The fit's residual, noise level and pose.
@@ -731,21 +794,9 @@ versioned!(mf_model_build_options, mf_model_info, mf_fit_options, mf_fit_summary
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_fit_get_summary(fit: *const mf_fit, out: *mut mf_fit_summary) -> mf_status {
     boundary(|| {
-        let f = &unsafe { reference(fit, "fit") }?.fit;
+        let f = &unsafe { borrow(fit, "fit") }?.fit;
         let out = out_ptr(out, "out")?;
-        let m = f.pose.to_matrix();
-        let mut pose = [0.0; 16];
-        for r in 0..4 {
-            for c in 0..4 {
-                pose[4 * r + c] = m[(r, c)];
-            }
-        }
-        let summary = mf_fit_summary {
-            struct_size: 0,
-            rms_residual: f.rms_residual,
-            noise_sd: f.noise_sd,
-            pose,
-        };
+        let summary = mf_fit_summary::from(f);
         unsafe { versioned::write(out, summary) }
     })
 }

@@ -1,14 +1,12 @@
 //! Templates and non-rigid registration.
 
+use super::handle::{borrow, destroy, give};
 use super::mesh::mf_mesh;
 use super::model::mf_model;
-use super::status::{
-    FfiError, MF_ERROR_BUFFER_TOO_SMALL, MF_ERROR_CANCELLED, MF_ERROR_NO_OVERLAP, MF_ERROR_NOT_CONVERGED, boundary,
-    mf_status,
-};
+use super::out_ptr;
+use super::status::{FfiError, MF_ERROR_CANCELLED, MF_ERROR_NO_OVERLAP, MF_ERROR_NOT_CONVERGED, boundary, mf_status};
 use super::versioned::{self, versioned};
-use super::views::{mf_points_view, read_points};
-use super::{out_ptr, reference};
+use super::views::{OutArray, mf_points_view, read_points};
 use crate::model::prior::ShapePrior;
 use crate::register::detect::{DetectionOptions, detect_landmarks};
 use crate::register::{
@@ -94,6 +92,28 @@ pub struct mf_registration_metrics {
     pub seconds_solves: f64,
 }
 
+impl From<&Registration> for mf_registration_metrics {
+    fn from(r: &Registration) -> Self {
+        let m = &r.metrics;
+        mf_registration_metrics {
+            struct_size: 0,
+            iod: m.iod,
+            feature_point_error: m.feature_point_error,
+            feature_point_error_percent_iod: m.feature_point_error_percent_iod,
+            point_to_surface_mean: m.point_to_surface_mean,
+            point_to_surface_median: m.point_to_surface_median,
+            point_to_surface_percent_iod: m.point_to_surface_percent_iod,
+            corresponded: m.corresponded,
+            scan_vertices_removed: r.scan_vertices_removed,
+            iterations: r.log.len(),
+            seconds_total: r.timings.total,
+            seconds_correspondences: r.timings.correspondences,
+            seconds_factorisation: r.timings.factorisation,
+            seconds_solves: r.timings.solves,
+        }
+    }
+}
+
 versioned!(mf_registration_options, mf_registration_metrics);
 
 impl From<RegisterError> for FfiError {
@@ -120,12 +140,6 @@ impl From<crate::register::TemplateError> for FfiError {
     }
 }
 
-fn new_template(out: *mut *mut mf_template, t: mf_template) -> Result<(), FfiError> {
-    let out = out_ptr(out, "out")?;
-    unsafe { *out = Box::into_raw(Box::new(t)) };
-    Ok(())
-}
-
 /// The built-in template: the ICT neutral face (centimetres, 9,409
 /// vertices), its iBUG-68 landmark vertices, and the ICT shape prior.
 ///
@@ -137,7 +151,7 @@ pub unsafe extern "C" fn mf_template_create_default(out: *mut *mut mf_template) 
         out_ptr(out, "out")?;
         let template = Template::default_ict()?;
         let prior = ShapePrior::default_ict()?;
-        new_template(
+        give(
             out,
             mf_template {
                 template,
@@ -163,7 +177,7 @@ pub unsafe extern "C" fn mf_template_create(
     out: *mut *mut mf_template,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         out_ptr(out, "out")?;
         if count > 0 && landmark_vertices.is_null() {
             return Err(FfiError::null("landmark_vertices"));
@@ -175,7 +189,7 @@ pub unsafe extern "C" fn mf_template_create(
         };
         let template = Template::new(m.clone(), l)?;
         let prior = ShapePrior::auto_for(&template.mesh)?;
-        new_template(out, mf_template { template, prior })
+        give(out, mf_template { template, prior })
     })
 }
 
@@ -185,9 +199,7 @@ pub unsafe extern "C" fn mf_template_create(
 /// `template` NULL or a live handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_template_destroy(template: *mut mf_template) {
-    if !template.is_null() {
-        let _ = std::panic::catch_unwind(|| drop(unsafe { Box::from_raw(template) }));
-    }
+    unsafe { destroy(template) }
 }
 
 /// A copy of the template's mesh, and its landmark count (either output may be NULL).
@@ -195,25 +207,40 @@ pub unsafe extern "C" fn mf_template_destroy(template: *mut mf_template) {
 /// # Safety
 /// `template` valid; outputs NULL or writable.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_template_mesh(
+pub unsafe extern "C" fn mf_template_get_mesh(
     template: *const mf_template,
     mesh: *mut *mut mf_mesh,
     landmarks: *mut usize,
 ) -> mf_status {
     boundary(|| {
-        let t = unsafe { reference(template, "template") }?;
+        let t = unsafe { borrow(template, "template") }?;
         if !mesh.is_null() {
-            unsafe {
-                *mesh = Box::into_raw(Box::new(mf_mesh {
+            give(
+                mesh,
+                mf_mesh {
                     mesh: t.template.mesh.clone(),
-                }))
-            };
+                },
+            )?;
         }
         if !landmarks.is_null() {
             unsafe { *landmarks = t.template.landmarks.len() };
         }
         Ok(())
     })
+}
+
+/// Deprecated (until 1.0): the former name of `mf_template_get_mesh`.
+///
+/// # Safety
+/// As for `mf_template_get_mesh`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_template_get_mesh")]
+pub unsafe extern "C" fn mf_template_mesh(
+    template: *const mf_template,
+    mesh: *mut *mut mf_mesh,
+    landmarks: *mut usize,
+) -> mf_status {
+    unsafe { mf_template_get_mesh(template, mesh, landmarks) }
 }
 
 /// The defaults of `mf_registration_options` (the whole structure of this version).
@@ -283,8 +310,8 @@ pub unsafe extern "C" fn mf_register(
     out: *mut *mut mf_registration,
 ) -> mf_status {
     boundary(|| {
-        let t = unsafe { reference(template, "template") }?;
-        let s = &unsafe { reference(scan, "scan") }?.mesh;
+        let t = unsafe { borrow(template, "template") }?;
+        let s = &unsafe { borrow(scan, "scan") }?.mesh;
         let out = out_ptr(out, "out")?;
         // A zero-initialised view (count 0, data NULL): no landmarks.
         let lm = if scan_landmarks.count == 0 && scan_landmarks.data.is_null() {
@@ -371,16 +398,15 @@ pub unsafe extern "C" fn mf_register(
             .with_options(opts)
             .with_progress(&mut progress);
         let result = register(input)?;
-        unsafe { *out = Box::into_raw(Box::new(mf_registration { result })) };
-        Ok(())
+        give(out, mf_registration { result })
     })
 }
 
 /// Finds the face in `scan` (any frame, orientation and unit) and writes the
-/// template's landmarks on it, in the scan's frame and units: `count` must be
-/// the template's landmark count (68 for the built-in one); `points` receives
-/// `3 * count` doubles (x, y, z per landmark, NaN where the scan does not show
-/// it), `confidence` (may be NULL) `count` values in [0, 1]. The template's
+/// template's landmarks on it, in the scan's frame and units: `count` is the
+/// capacity in landmarks, at least the template's landmark count (68 for the
+/// built-in one); `points` receives 3 doubles per landmark (x, y, z per landmark, NaN where the scan does not show
+/// it), `confidence` (may be NULL) one value per landmark in [0, 1]. The template's
 /// shape prior (the built-in ICT prior for templates of its topology) is
 /// fitted to read them off; a template without one is placed rigidly.
 /// `MF_ERROR_NO_OVERLAP` when the scan shows no face or more than one.
@@ -397,24 +423,18 @@ pub unsafe extern "C" fn mf_detect_landmarks(
     count: usize,
 ) -> mf_status {
     boundary(|| {
-        let t = unsafe { reference(template, "template") }?;
-        let s = &unsafe { reference(scan, "scan") }?.mesh;
-        let points = out_ptr(points, "points")?;
-        if count != t.template.landmarks.len() {
-            return Err(FfiError::invalid(format!(
-                "count is {count}, but the template has {} landmarks",
-                t.template.landmarks.len()
-            )));
-        }
+        let t = unsafe { borrow(template, "template") }?;
+        let s = &unsafe { borrow(scan, "scan") }?.mesh;
+        let n = t.template.landmarks.len();
+        let points = OutArray::new(points, count.saturating_mul(3), "points (3 doubles per landmark)");
+        let confidence = OutArray::new(confidence, count, "confidence");
+        // Checked before the search, which takes a while.
+        points.check(3 * n)?;
+        confidence.check(n)?;
         let d = detect_landmarks(&t.template, t.prior.as_ref(), s, &DetectionOptions::default())?;
-        // SAFETY: the caller guarantees the documented sizes.
-        let out = unsafe { std::slice::from_raw_parts_mut(points, 3 * count) };
-        for (o, p) in out.chunks_exact_mut(3).zip(&d.landmarks) {
-            o.copy_from_slice(&[p.x, p.y, p.z]);
-        }
-        if !confidence.is_null() {
-            let c = unsafe { std::slice::from_raw_parts_mut(confidence, count) };
-            c.copy_from_slice(&d.confidence);
+        unsafe {
+            points.write(d.landmarks.iter().flat_map(|p| [p.x, p.y, p.z]));
+            confidence.write(d.confidence.iter().copied());
         }
         Ok(())
     })
@@ -426,9 +446,7 @@ pub unsafe extern "C" fn mf_detect_landmarks(
 /// `registration` NULL or a live handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_registration_destroy(registration: *mut mf_registration) {
-    if !registration.is_null() {
-        let _ = std::panic::catch_unwind(|| drop(unsafe { Box::from_raw(registration) }));
-    }
+    unsafe { destroy(registration) }
 }
 
 /// The registered mesh (template topology, scan frame and units) as a new mesh handle.
@@ -436,57 +454,75 @@ pub unsafe extern "C" fn mf_registration_destroy(registration: *mut mf_registrat
 /// # Safety
 /// `registration` valid; `out` writable.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_registration_mesh(
+pub unsafe extern "C" fn mf_registration_get_mesh(
     registration: *const mf_registration,
     out: *mut *mut mf_mesh,
 ) -> mf_status {
     boundary(|| {
-        let r = unsafe { reference(registration, "registration") }?;
-        let out = out_ptr(out, "out")?;
-        unsafe {
-            *out = Box::into_raw(Box::new(mf_mesh {
+        let r = unsafe { borrow(registration, "registration") }?;
+        give(
+            out,
+            mf_mesh {
                 mesh: r.result.mesh.clone(),
-            }))
-        };
-        Ok(())
+            },
+        )
     })
+}
+
+/// Deprecated (until 1.0): the former name of `mf_registration_get_mesh`.
+///
+/// # Safety
+/// As for `mf_registration_get_mesh`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_registration_get_mesh")]
+pub unsafe extern "C" fn mf_registration_mesh(
+    registration: *const mf_registration,
+    out: *mut *mut mf_mesh,
+) -> mf_status {
+    unsafe { mf_registration_get_mesh(registration, out) }
 }
 
 /// Per template vertex: `flags[i]` = 1 when vertex `i` has a valid
 /// correspondence at the end (`v_corresp`), and `distances[i]` its distance
 /// to the scan surface (scan units). Either array may be NULL; each holds
-/// `count` = template vertex count entries.
+/// `count` entries, at least the template's vertex count.
 ///
 /// # Safety
 /// `registration` valid; arrays NULL or writable for `count` entries.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn mf_registration_vertices(
+pub unsafe extern "C" fn mf_registration_get_vertices(
     registration: *const mf_registration,
     flags: *mut u8,
     distances: *mut f64,
     count: usize,
 ) -> mf_status {
     boundary(|| {
-        let r = &unsafe { reference(registration, "registration") }?.result;
-        let n = r.corresponded.len();
-        if count < n {
-            return Err(FfiError::new(
-                MF_ERROR_BUFFER_TOO_SMALL,
-                format!("count is {count}, the template has {n} vertices"),
-            ));
-        }
-        for i in 0..n {
-            unsafe {
-                if !flags.is_null() {
-                    *flags.add(i) = r.corresponded[i] as u8;
-                }
-                if !distances.is_null() {
-                    *distances.add(i) = r.distances[i];
-                }
-            }
+        let r = &unsafe { borrow(registration, "registration") }?.result;
+        let flags = OutArray::new(flags, count, "flags");
+        let distances = OutArray::new(distances, count, "distances");
+        flags.check(r.corresponded.len())?;
+        distances.check(r.distances.len())?;
+        unsafe {
+            flags.write(r.corresponded.iter().map(|&c| c as u8));
+            distances.write(r.distances.iter().copied());
         }
         Ok(())
     })
+}
+
+/// Deprecated (until 1.0): the former name of `mf_registration_get_vertices`.
+///
+/// # Safety
+/// As for `mf_registration_get_vertices`.
+#[unsafe(no_mangle)]
+#[deprecated(note = "use mf_registration_get_vertices")]
+pub unsafe extern "C" fn mf_registration_vertices(
+    registration: *const mf_registration,
+    flags: *mut u8,
+    distances: *mut f64,
+    count: usize,
+) -> mf_status {
+    unsafe { mf_registration_get_vertices(registration, flags, distances, count) }
 }
 
 /// The quality metrics and timings of a registration.
@@ -499,25 +535,9 @@ pub unsafe extern "C" fn mf_registration_get_metrics(
     out: *mut mf_registration_metrics,
 ) -> mf_status {
     boundary(|| {
-        let r = &unsafe { reference(registration, "registration") }?.result;
+        let r = &unsafe { borrow(registration, "registration") }?.result;
         let out = out_ptr(out, "out")?;
-        let m = &r.metrics;
-        let metrics = mf_registration_metrics {
-            struct_size: 0,
-            iod: m.iod,
-            feature_point_error: m.feature_point_error,
-            feature_point_error_percent_iod: m.feature_point_error_percent_iod,
-            point_to_surface_mean: m.point_to_surface_mean,
-            point_to_surface_median: m.point_to_surface_median,
-            point_to_surface_percent_iod: m.point_to_surface_percent_iod,
-            corresponded: m.corresponded,
-            scan_vertices_removed: r.scan_vertices_removed,
-            iterations: r.log.len(),
-            seconds_total: r.timings.total,
-            seconds_correspondences: r.timings.correspondences,
-            seconds_factorisation: r.timings.factorisation,
-            seconds_solves: r.timings.solves,
-        };
+        let metrics = mf_registration_metrics::from(r);
         unsafe { versioned::write(out, metrics) }
     })
 }

@@ -1,11 +1,12 @@
 //! Similarity alignment and ICP.
 
+use super::handle::borrow;
+use super::out_ptr;
 use super::spatial::mf_surface_index;
 use super::status::{FfiError, MF_ERROR_DEGENERATE, boundary, mf_status};
 use super::versioned::{self, versioned};
 use super::views::{mf_points_buffer, mf_points_view, read_points, write_points};
-use super::{out_ptr, reference};
-use crate::rigid::icp::{IcpMetric, IcpOptions, icp};
+use crate::rigid::icp::{IcpMetric, IcpOptions, IcpReport, icp};
 use crate::rigid::{RigidError, Similarity, align_landmarks_robust, check_configuration, umeyama};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
@@ -166,7 +167,7 @@ pub unsafe extern "C" fn mf_landmarks_check(points: mf_points_view) -> mf_status
     })
 }
 
-/// Applies a similarity to points: `out[i] = T(in[i])` (`out.count` = `in.count`;
+/// Applies a similarity to points: `out[i] = T(in[i])` (`out.count` at least `in.count`;
 /// the two may be the same memory).
 ///
 /// # Safety
@@ -178,7 +179,7 @@ pub unsafe extern "C" fn mf_similarity_apply(
     out: mf_points_buffer,
 ) -> mf_status {
     boundary(|| {
-        let t = similarity_from(unsafe { reference(transform, "transform") }?)?;
+        let t = similarity_from(unsafe { borrow(transform, "transform") }?)?;
         let p = unsafe { read_points(&points, "points") }?;
         unsafe { write_points(&out, p.iter().map(|q| t.apply(q)).map(|q| [q.x, q.y, q.z]), "out") }
     })
@@ -220,6 +221,18 @@ pub struct mf_icp_report {
     pub inlier_fraction: f64,
     /// 1 when the tolerance was reached before `max_iterations`.
     pub converged: i32,
+}
+
+impl From<&IcpReport> for mf_icp_report {
+    fn from(r: &IcpReport) -> Self {
+        mf_icp_report {
+            struct_size: 0,
+            iterations: r.iterations as u32,
+            rms: r.rms,
+            inlier_fraction: r.inlier_fraction,
+            converged: r.converged as i32,
+        }
+    }
 }
 
 versioned!(mf_robust_alignment_report, mf_icp_options, mf_icp_report);
@@ -275,7 +288,7 @@ pub unsafe extern "C" fn mf_icp(
     report: *mut mf_icp_report,
 ) -> mf_status {
     boundary(|| {
-        let t = &unsafe { reference(target, "target") }?.index;
+        let t = &unsafe { borrow(target, "target") }?.index;
         out_ptr(out, "out")?;
         let opts = if options.is_null() {
             IcpOptions::default()
@@ -304,13 +317,7 @@ pub unsafe extern "C" fn mf_icp(
         let r = icp(&s, t, &start, &opts)?;
         write_similarity(out, &r.transform)?;
         if !report.is_null() {
-            let value = mf_icp_report {
-                struct_size: 0,
-                iterations: r.iterations as u32,
-                rms: r.rms,
-                inlier_fraction: r.inlier_fraction,
-                converged: r.converged as i32,
-            };
+            let value = mf_icp_report::from(&r);
             unsafe { versioned::write(report, value) }?;
         }
         Ok(())

@@ -1,11 +1,12 @@
 //! Closest points on surfaces, nearest points of point sets, correspondence
 //! rules, and evaluation of barycentric locations.
 
+use super::handle::{borrow, destroy, give};
 use super::mesh::mf_mesh;
+use super::out_ptr;
 use super::status::{FfiError, boundary, mf_status};
 use super::versioned::{self, versioned};
-use super::views::{mf_points_buffer, mf_points_view, read_points, write_points};
-use super::{out_ptr, reference};
+use super::views::{mf_points_buffer, mf_points_view, read_points, write_per_input, write_points};
 use crate::mesh::geometry::{NormalWeighting, mean_edge_length, vertex_normals};
 use crate::mesh::topology::Edges;
 use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, RobustWeight, Status, Target};
@@ -68,11 +69,10 @@ pub struct mf_closest_points_out {
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_surface_index_create(mesh: *const mf_mesh, out: *mut *mut mf_surface_index) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         let out = out_ptr(out, "out")?;
         let index = SurfaceIndex::new(m)?;
-        unsafe { *out = Box::into_raw(Box::new(mf_surface_index { index })) };
-        Ok(())
+        give(out, mf_surface_index { index })
     })
 }
 
@@ -82,22 +82,7 @@ pub unsafe extern "C" fn mf_surface_index_create(mesh: *const mf_mesh, out: *mut
 /// `index` NULL or a live handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_surface_index_destroy(index: *mut mf_surface_index) {
-    if !index.is_null() {
-        let _ = std::panic::catch_unwind(|| drop(unsafe { Box::from_raw(index) }));
-    }
-}
-
-/// Writes `values` into a caller array of `values.len()` entries, unless NULL.
-///
-/// # Safety
-/// `out` NULL or writable for `values.len()` elements.
-unsafe fn put<T: Copy>(out: *mut T, values: impl Iterator<Item = T>) {
-    if out.is_null() {
-        return;
-    }
-    for (i, v) in values.enumerate() {
-        unsafe { *out.add(i) = v };
-    }
+    unsafe { destroy(index) }
 }
 
 /// The exact closest surface point of every query, computed in parallel.
@@ -114,8 +99,8 @@ pub unsafe extern "C" fn mf_surface_index_closest_points(
     out: *const mf_closest_points_out,
 ) -> mf_status {
     boundary(|| {
-        let s = &unsafe { reference(index, "index") }?.index;
-        unsafe { reference(out, "out") }?;
+        let s = &unsafe { borrow(index, "index") }?.index;
+        unsafe { borrow(out, "out") }?;
         let o = &unsafe { versioned::read(out, versioned::zeroed()) }?;
         if max_distance.is_nan() || max_distance <= 0.0 {
             return Err(FfiError::invalid(format!(
@@ -131,16 +116,16 @@ pub unsafe extern "C" fn mf_surface_index_closest_points(
             unsafe { write_points(&o.points, pts.collect::<Vec<_>>().into_iter(), "out.points") }?;
         }
         unsafe {
-            put(
+            write_per_input(
                 o.distances,
                 hits.iter().map(|h| h.map_or(f64::INFINITY, |h| h.distance)),
             );
-            put(o.triangles, hits.iter().map(|h| h.map_or(u32::MAX, |h| h.triangle)));
-            put(
+            write_per_input(o.triangles, hits.iter().map(|h| h.map_or(u32::MAX, |h| h.triangle)));
+            write_per_input(
                 o.barycentric,
                 hits.iter().flat_map(|h| h.map_or([f64::NAN; 3], |h| h.barycentric)),
             );
-            put(
+            write_per_input(
                 o.features,
                 hits.iter().map(|h| match h.map(|h| h.feature) {
                     None => MF_FEATURE_NONE,
@@ -149,7 +134,7 @@ pub unsafe extern "C" fn mf_surface_index_closest_points(
                     Some(Feature::Vertex(_)) => MF_FEATURE_VERTEX,
                 }),
             );
-            put(
+            write_per_input(
                 o.on_boundary,
                 hits.iter().map(|h| h.is_some_and(|h| s.is_on_boundary(&h)) as u8),
             );
@@ -168,8 +153,7 @@ pub unsafe extern "C" fn mf_point_index_create(points: mf_points_view, out: *mut
         let out = out_ptr(out, "out")?;
         let p = unsafe { read_points(&points, "points") }?;
         let index = PointIndex::new(&p)?;
-        unsafe { *out = Box::into_raw(Box::new(mf_point_index { index })) };
-        Ok(())
+        give(out, mf_point_index { index })
     })
 }
 
@@ -179,9 +163,7 @@ pub unsafe extern "C" fn mf_point_index_create(points: mf_points_view, out: *mut
 /// `index` NULL or a live handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn mf_point_index_destroy(index: *mut mf_point_index) {
-    if !index.is_null() {
-        let _ = std::panic::catch_unwind(|| drop(unsafe { Box::from_raw(index) }));
-    }
+    unsafe { destroy(index) }
 }
 
 /// The `k` nearest indexed points of every query, closest first:
@@ -200,7 +182,7 @@ pub unsafe extern "C" fn mf_point_index_nearest(
     distances: *mut f64,
 ) -> mf_status {
     boundary(|| {
-        let s = &unsafe { reference(index, "index") }?.index;
+        let s = &unsafe { borrow(index, "index") }?.index;
         if k == 0 {
             return Err(FfiError::invalid("k must be at least 1"));
         }
@@ -223,8 +205,8 @@ pub unsafe extern "C" fn mf_point_index_nearest(
                 .collect()
         });
         unsafe {
-            put(indices, rows.iter().flatten().map(|r| r.0));
-            put(distances, rows.iter().flatten().map(|r| r.1));
+            write_per_input(indices, rows.iter().flatten().map(|r| r.0));
+            write_per_input(distances, rows.iter().flatten().map(|r| r.1));
         }
         Ok(())
     })
@@ -243,7 +225,7 @@ pub unsafe extern "C" fn mf_point_index_normals(
     out: mf_points_buffer,
 ) -> mf_status {
     boundary(|| {
-        let s = &unsafe { reference(index, "index") }?.index;
+        let s = &unsafe { borrow(index, "index") }?.index;
         if k < 3 {
             return Err(FfiError::invalid("k must be at least 3"));
         }
@@ -401,7 +383,7 @@ unsafe fn rules_from(rules: *const mf_correspondence_rules) -> Result<Correspond
 
 /// For every vertex of `template` (its current positions, with angle-weighted
 /// normals), the correspondence on the scan under `rules` (NULL: defaults):
-/// target points into `targets` (`count` = vertex count; written for
+/// target points into `targets` (`count` at least the vertex count; written for
 /// rejected correspondences too, NaN where no closest point was found),
 /// weights (0 when rejected), `MF_CORRESPONDENCE_*` statuses, and counts.
 /// Every output may be NULL.
@@ -419,8 +401,8 @@ pub unsafe extern "C" fn mf_find_correspondences(
     report: *mut mf_correspondence_report,
 ) -> mf_status {
     boundary(|| {
-        let t = &unsafe { reference(template, "template") }?.mesh;
-        let s = &unsafe { reference(scan, "scan") }?.index;
+        let t = &unsafe { borrow(template, "template") }?.mesh;
+        let s = &unsafe { borrow(scan, "scan") }?.index;
         let rules = if rules.is_null() {
             CorrespondenceRules::default()
         } else {
@@ -454,8 +436,8 @@ pub unsafe extern "C" fn mf_find_correspondences(
             unsafe { write_points(&targets, pts.collect::<Vec<_>>().into_iter(), "targets") }?;
         }
         unsafe {
-            put(weights, c.iter().map(|c| c.weight));
-            put(
+            write_per_input(weights, c.iter().map(|c| c.weight));
+            write_per_input(
                 statuses,
                 c.iter().map(|c| match c.status {
                     Status::Accepted => MF_CORRESPONDENCE_ACCEPTED,
@@ -486,7 +468,7 @@ pub unsafe extern "C" fn mf_find_correspondences(
 
 /// Evaluates barycentric locations on a mesh (a template's landmarks given
 /// as triangle + barycentric coordinates): point `i` is
-/// `Σ_k barycentric[3i+k] · vertex(triangles[i][k])`. `out.count` = `count`.
+/// `Σ_k barycentric[3i+k] · vertex(triangles[i][k])`. `out.count` at least `count`.
 ///
 /// # Safety
 /// `mesh` valid; `triangles` and `barycentric` hold `count` and `3 count` entries.
@@ -499,7 +481,7 @@ pub unsafe extern "C" fn mf_mesh_evaluate_barycentric(
     out: mf_points_buffer,
 ) -> mf_status {
     boundary(|| {
-        let m = &unsafe { reference(mesh, "mesh") }?.mesh;
+        let m = &unsafe { borrow(mesh, "mesh") }?.mesh;
         if count > 0 && (triangles.is_null() || barycentric.is_null()) {
             return Err(FfiError::null(if triangles.is_null() {
                 "triangles"

@@ -9,8 +9,23 @@
 //! doubles: `point_stride = 24, coord_stride = 8`. A column-major Eigen
 //! `N × 3` matrix of doubles: `point_stride = 8, coord_stride = 8 N`. The
 //! addressed elements must not overlap. No alignment is required.
+//!
+//! Every output of the C API follows one rule, implemented here by
+//! [`OutArray`] and the `write_*` functions:
+//! - an array comes with its capacity in elements (a `count`/`*_capacity`
+//!   argument, or a buffer's `count`), except an array with one entry per
+//!   element of an input of the same call (one per query), whose length is
+//!   that input's;
+//! - the library writes the result's `n` entries at the start of the array;
+//!   a capacity below `n` is `MF_ERROR_BUFFER_TOO_SMALL`, and then none of
+//!   the call's arrays is written;
+//! - a NULL array (a buffer with NULL `data`) is an output not wanted: it is
+//!   skipped, never an error;
+//! - where `n` cannot be known before the call from the handle's counts, the
+//!   function returns it through a `size_t *` count, set also when the arrays
+//!   are NULL or short: a first call with NULL arrays sizes them.
 
-use super::status::FfiError;
+use super::status::{FfiError, MF_ERROR_BUFFER_TOO_SMALL};
 use nalgebra::Point3;
 use std::ffi::c_void;
 
@@ -206,7 +221,8 @@ pub(crate) unsafe fn read_points(view: &mf_points_view, what: &str) -> Result<Ve
     Ok(out)
 }
 
-/// Writes points into a buffer whose `count` must equal `points.len()`.
+/// Writes points at the start of a buffer of at least `points.len()`
+/// (NULL `data`: not wanted).
 ///
 /// # Safety
 /// The buffer must describe writable memory as documented.
@@ -216,18 +232,15 @@ pub(crate) unsafe fn write_points<'a>(
     what: &str,
 ) -> Result<(), FfiError> {
     let size = scalar_size(buffer.scalar_type, what)?;
-    if buffer.count != points.len() {
-        return Err(FfiError::new(
-            if buffer.count < points.len() {
-                super::status::MF_ERROR_BUFFER_TOO_SMALL
-            } else {
-                super::status::MF_ERROR_INVALID_ARGUMENT
-            },
-            format!(
-                "{what}.count is {}, but there are {} points to write",
-                buffer.count,
-                points.len()
-            ),
+    if buffer.data.is_null() {
+        return Ok(());
+    }
+    if buffer.count < points.len() {
+        return Err(too_small(
+            &format!("{what}.count"),
+            buffer.count,
+            points.len(),
+            "points",
         ));
     }
     let layout = Layout::new(
@@ -289,7 +302,8 @@ pub(crate) unsafe fn read_triangles(view: &mf_indices_view, what: &str) -> Resul
     Ok(out)
 }
 
-/// Writes triangles into a buffer whose `count` must equal `triangles.len()`.
+/// Writes triangles at the start of a buffer of at least `triangles.len()`
+/// (NULL `data`: not wanted).
 ///
 /// # Safety
 /// The buffer must describe writable memory as documented.
@@ -299,18 +313,15 @@ pub(crate) unsafe fn write_triangles(
     what: &str,
 ) -> Result<(), FfiError> {
     let size = index_size(buffer.index_type, what)?;
-    if buffer.count != triangles.len() {
-        return Err(FfiError::new(
-            if buffer.count < triangles.len() {
-                super::status::MF_ERROR_BUFFER_TOO_SMALL
-            } else {
-                super::status::MF_ERROR_INVALID_ARGUMENT
-            },
-            format!(
-                "{what}.count is {}, but there are {} triangles to write",
-                buffer.count,
-                triangles.len()
-            ),
+    if buffer.data.is_null() {
+        return Ok(());
+    }
+    if buffer.count < triangles.len() {
+        return Err(too_small(
+            &format!("{what}.count"),
+            buffer.count,
+            triangles.len(),
+            "triangles",
         ));
     }
     if buffer.index_type == MF_INDEX_INT32 && triangles.iter().flatten().any(|&i| i > i32::MAX as u32) {
@@ -334,6 +345,88 @@ pub(crate) unsafe fn write_triangles(
         }
     }
     Ok(())
+}
+
+fn too_small(what: &str, capacity: usize, needed: usize, items: &str) -> FfiError {
+    FfiError::new(
+        MF_ERROR_BUFFER_TOO_SMALL,
+        format!("{what}: room for {capacity} {items}, {needed} to write"),
+    )
+}
+
+/// One output array of the caller, with its capacity in elements; NULL is an
+/// output not wanted. A call with several arrays checks them all before it
+/// writes any, so that a short one leaves every array untouched.
+pub(crate) struct OutArray<'a, T> {
+    ptr: *mut T,
+    capacity: usize,
+    name: &'a str,
+}
+
+impl<'a, T: Copy> OutArray<'a, T> {
+    /// `name` names the argument in errors.
+    pub(crate) fn new(ptr: *mut T, capacity: usize, name: &'a str) -> Self {
+        OutArray { ptr, capacity, name }
+    }
+
+    /// `MF_ERROR_BUFFER_TOO_SMALL` when the array is there but cannot hold `n` values.
+    pub(crate) fn check(&self, n: usize) -> Result<(), FfiError> {
+        if !self.ptr.is_null() && self.capacity < n {
+            return Err(too_small(self.name, self.capacity, n, "values"));
+        }
+        Ok(())
+    }
+
+    /// Writes `values` at the start of the array (nothing when NULL, never
+    /// past the capacity). Call [`check`](Self::check) first.
+    ///
+    /// # Safety
+    /// A non-NULL array must be writable for its capacity.
+    pub(crate) unsafe fn write(&self, values: impl IntoIterator<Item = T>) {
+        if self.ptr.is_null() {
+            return;
+        }
+        for (i, v) in values.into_iter().take(self.capacity).enumerate() {
+            // SAFETY: i < capacity, which the caller guarantees writable.
+            unsafe { self.ptr.add(i).write(v) };
+        }
+    }
+
+    /// [`check`](Self::check), then [`write`](Self::write): for an array
+    /// that is its call's only output.
+    ///
+    /// # Safety
+    /// As for `write`.
+    pub(crate) unsafe fn fill(&self, values: &[T]) -> Result<(), FfiError> {
+        self.check(values.len())?;
+        unsafe { self.write(values.iter().copied()) };
+        Ok(())
+    }
+}
+
+/// Writes an array with one entry per element of the call's input (one per
+/// query, so no capacity argument), unless it is NULL (not wanted).
+///
+/// # Safety
+/// `out` NULL or writable for as many entries as `values` yields.
+pub(crate) unsafe fn write_per_input<T>(out: *mut T, values: impl Iterator<Item = T>) {
+    if out.is_null() {
+        return;
+    }
+    for (i, v) in values.enumerate() {
+        // SAFETY: the caller's array has one entry per input element.
+        unsafe { out.add(i).write(v) };
+    }
+}
+
+/// Sets a count output unless it is NULL (not wanted).
+///
+/// # Safety
+/// `p` NULL or writable.
+pub(crate) unsafe fn set_count(p: *mut usize, n: usize) {
+    if !p.is_null() {
+        unsafe { *p = n };
+    }
 }
 
 #[cfg(test)]
@@ -411,5 +504,49 @@ mod tests {
         };
         let err = unsafe { read_triangles(&t, "t") }.unwrap_err();
         assert!(err.message.contains("negative vertex index -2"));
+    }
+
+    #[test]
+    fn output_arrays_follow_one_rule() {
+        let mut a = [0.0f64; 4];
+        let out = OutArray::new(a.as_mut_ptr(), 4, "a");
+        // Room for more than needed: the start is written.
+        unsafe { out.fill(&[1.0, 2.0]) }.unwrap();
+        assert_eq!(a, [1.0, 2.0, 0.0, 0.0]);
+        // Too small: an error naming the array, nothing written.
+        let short = OutArray::new(a.as_mut_ptr(), 1, "short");
+        let e = unsafe { short.fill(&[9.0, 9.0]) }.unwrap_err();
+        assert_eq!(e.status, MF_ERROR_BUFFER_TOO_SMALL);
+        assert!(
+            e.message.contains("short") && e.message.contains("room for 1"),
+            "{}",
+            e.message
+        );
+        assert_eq!(a[0], 1.0);
+        // NULL: not wanted.
+        unsafe { OutArray::<f64>::new(std::ptr::null_mut(), 0, "none").fill(&[1.0]) }.unwrap();
+        // A larger points buffer takes the points at its start; NULL data is skipped.
+        let mut p = [0.0f64; 9];
+        let buffer = mf_points_buffer {
+            data: p.as_mut_ptr() as *mut c_void,
+            count: 3,
+            point_stride: 24,
+            coord_stride: 8,
+            scalar_type: MF_SCALAR_FLOAT64,
+        };
+        unsafe { write_points(&buffer, [[1.0, 2.0, 3.0]].into_iter(), "b") }.unwrap();
+        assert_eq!(p[..4], [1.0, 2.0, 3.0, 0.0]);
+        let small = mf_points_buffer { count: 0, ..buffer };
+        assert_eq!(
+            unsafe { write_points(&small, [[1.0, 2.0, 3.0]].into_iter(), "b") }
+                .unwrap_err()
+                .status,
+            MF_ERROR_BUFFER_TOO_SMALL
+        );
+        let none = mf_points_buffer {
+            data: std::ptr::null_mut(),
+            ..buffer
+        };
+        unsafe { write_points(&none, [[1.0, 2.0, 3.0]].into_iter(), "b") }.unwrap();
     }
 }
