@@ -1,6 +1,6 @@
 //! Batch registration from a manifest: parallel, resumable, shardable.
 
-use super::Result;
+use super::{Result, emit};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -142,7 +142,7 @@ pub fn run(
                     // The report goes last: written (atomically) only once the mesh is complete.
                     let tmp_report = log_dir.join(format!("{name}.json.pending"));
                     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        super::register(
+                        super::registration::register(
                             &row.scan,
                             row.landmarks.as_deref(),
                             &mesh,
@@ -153,7 +153,7 @@ pub fn run(
                             prior,
                             method,
                             None,
-                            super::Output::Quiet,
+                            super::registration::Output::Quiet,
                         )
                     }))
                     .unwrap_or_else(|_| Err("internal error (panic) while registering".into()));
@@ -254,4 +254,47 @@ pub fn run(
         "metrics": out.join(format!("metrics{suffix}.csv")),
         "manifest_out": out.join(format!("registered{suffix}.csv")),
     }))
+}
+
+/// `morphface batch`.
+#[derive(clap::Args)]
+pub(crate) struct BatchArgs {
+    #[arg(long)]
+    manifest: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// `K/N`: this machine's part, K in 1..=N.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Scans registered at once (0: half the cores, at least 1).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// laplacian (default) or nicp.
+    #[arg(long, default_value = "laplacian")]
+    method: String,
+    /// Shape prior, as for `register --prior` (a model built from an
+    /// earlier round's registrations bootstraps the next round).
+    #[arg(long, default_value = "auto")]
+    prior: String,
+    /// No progress bar (logs only).
+    #[arg(long)]
+    no_progress: bool,
+}
+
+impl BatchArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let BatchArgs {
+            manifest,
+            out,
+            shard,
+            jobs,
+            method,
+            prior,
+            no_progress,
+        } = self;
+        emit(
+            json,
+            run(&manifest, &out, shard.as_deref(), jobs, &method, &prior, !no_progress),
+        )
+    }
 }

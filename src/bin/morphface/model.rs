@@ -1,7 +1,7 @@
 //! The model commands: build-model, fit, reconstruct, export-model,
 //! import-model, evaluate, synth-faces, sample, animate, caricature.
 
-use super::{Result, load};
+use super::{Result, emit, load};
 use morphface::io::{self, WriteOptions};
 use morphface::mesh::TriMesh;
 use morphface::model::build::{BuildOptions, PcaMethod, TrainingFace, Truncation, build_model};
@@ -91,7 +91,7 @@ fn write_json(path: Option<&Path>, value: &impl Serialize, print: bool) -> Resul
     Ok(())
 }
 
-pub struct BuildArgs<'a> {
+pub struct BuildRequest<'a> {
     pub manifest: &'a Path,
     pub out: &'a Path,
     pub identity_components: usize,
@@ -106,7 +106,7 @@ pub struct BuildArgs<'a> {
     pub json: bool,
 }
 
-pub fn build(a: BuildArgs) -> Result<()> {
+pub fn build(a: BuildRequest) -> Result<()> {
     let manifest = read_manifest(a.manifest)?;
     let first_neutral = manifest
         .faces
@@ -180,7 +180,7 @@ pub fn build(a: BuildArgs) -> Result<()> {
     write_json(a.report, &report, a.json)
 }
 
-pub struct FitArgs<'a> {
+pub struct FitRequest<'a> {
     pub model: &'a Path,
     pub mesh: &'a Path,
     pub observed: Option<&'a Path>,
@@ -214,7 +214,7 @@ struct FitReport<'a> {
     seconds: f64,
 }
 
-pub fn fit(a: FitArgs) -> Result<()> {
+pub fn fit(a: FitRequest) -> Result<()> {
     let t = std::time::Instant::now();
     let model = MorphableModel::load(a.model).map_err(|e| e.to_string())?;
     let mesh = load(a.mesh)?;
@@ -651,4 +651,391 @@ pub fn animate(model_path: &Path, face: &Path, expression: &Path, frames: usize,
         "identity": person.coefficients.identity,
         "expression": end.expression,
     }))
+}
+
+/// `morphface sample`.
+#[derive(clap::Args)]
+pub(crate) struct SampleArgs {
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 10)]
+    count: usize,
+    /// Scale of the coefficients (1: the model's distribution).
+    #[arg(long, default_value_t = 1.0)]
+    spread: f64,
+    /// Neutral faces only.
+    #[arg(long)]
+    neutral: bool,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+impl SampleArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let SampleArgs {
+            model: m,
+            out,
+            count,
+            spread,
+            neutral,
+            seed,
+        } = self;
+        emit(json, sample(&m, &out, count, spread, neutral, seed))
+    }
+}
+
+/// `morphface animate`.
+#[derive(clap::Args)]
+pub(crate) struct AnimateArgs {
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    face: PathBuf,
+    #[arg(long)]
+    expression: PathBuf,
+    #[arg(long, default_value_t = 12)]
+    frames: usize,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+impl AnimateArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let AnimateArgs {
+            model: m,
+            face,
+            expression,
+            frames,
+            out,
+        } = self;
+        emit(json, animate(&m, &face, &expression, frames, &out))
+    }
+}
+
+/// `morphface caricature`.
+#[derive(clap::Args)]
+pub(crate) struct CaricatureArgs {
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    mesh: PathBuf,
+    #[arg(long, default_value_t = 1.8)]
+    factor: f64,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+impl CaricatureArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let CaricatureArgs {
+            model: m,
+            mesh,
+            factor,
+            out,
+        } = self;
+        emit(json, caricature(&m, &mesh, factor, &out))
+    }
+}
+
+/// `morphface synth-faces`.
+#[derive(clap::Args)]
+pub(crate) struct SynthFacesArgs {
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 20)]
+    identities: usize,
+    /// Index of the first person (sets of different first indices do not share people).
+    #[arg(long, default_value_t = 0)]
+    first_identity: usize,
+    /// Comma-separated expressions, or "all" (neutral is always included).
+    #[arg(long, default_value = "all")]
+    expressions: String,
+    #[arg(long, default_value_t = 1.5)]
+    detail_mm: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+impl SynthFacesArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let SynthFacesArgs {
+            model: m,
+            out,
+            identities,
+            first_identity,
+            expressions,
+            detail_mm,
+            seed,
+        } = self;
+        emit(
+            json,
+            synth_faces(
+                &m,
+                &out,
+                first_identity..first_identity + identities,
+                &expressions,
+                detail_mm,
+                seed,
+            ),
+        )
+    }
+}
+
+/// `morphface build-model`.
+#[derive(clap::Args)]
+pub(crate) struct BuildModelArgs {
+    #[arg(long)]
+    manifest: PathBuf,
+    /// The model file (.npz, see the library's model documentation).
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 40)]
+    identity_components: usize,
+    #[arg(long, default_value_t = 40)]
+    expression_components: usize,
+    /// Keep the fewest components that retain this fraction of the variance instead of a count.
+    #[arg(long)]
+    retained_variance: Option<f64>,
+    /// auto (exact while the faces fit in 2 GiB), exact, randomized (streaming).
+    #[arg(long, default_value = "auto")]
+    method: String,
+    /// Landmark vertex indices, one per line (default: the ICT template's when the topology is ICT's).
+    #[arg(long)]
+    landmarks: Option<PathBuf>,
+    /// Procrustes alignment of the faces first: none (they share a frame), rigid, or
+    /// similarity (also one size: for faces in different units).
+    #[arg(long, default_value = "rigid")]
+    align: String,
+    /// Faces are held in memory up to this many MiB (as f64) and streamed from disk beyond.
+    #[arg(long, default_value_t = 2048)]
+    memory_budget_mib: usize,
+    /// Write the build report as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Draw the compactness curves (variance retained against components) into this PNG.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+impl BuildModelArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let BuildModelArgs {
+            manifest,
+            out,
+            identity_components,
+            expression_components,
+            retained_variance,
+            method,
+            landmarks,
+            align,
+            memory_budget_mib,
+            report,
+            plot,
+        } = self;
+        build(BuildRequest {
+            manifest: &manifest,
+            out: &out,
+            identity_components,
+            expression_components,
+            retained_variance,
+            method: &method,
+            landmarks: landmarks.as_deref(),
+            memory_budget: memory_budget_mib << 20,
+            align: &align,
+            report: report.as_deref(),
+            plot: plot.as_deref(),
+            json,
+        })
+    }
+}
+
+/// `morphface fit`.
+#[derive(clap::Args)]
+pub(crate) struct FitArgs {
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    mesh: PathBuf,
+    #[arg(long)]
+    observed: Option<PathBuf>,
+    #[arg(long)]
+    out: PathBuf,
+    /// Write the coefficients, residual, noise and pose as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Write the posterior standard deviation of every vertex, one per line.
+    #[arg(long)]
+    uncertainty: Option<PathBuf>,
+    /// Do not fit a pose (rotation and translation; scale from the mean
+    /// face's alignment): the mesh is already in the model's frame.
+    #[arg(long)]
+    no_pose: bool,
+    /// Down-weight outlying vertices (Huber, then Tukey's biweight).
+    #[arg(long)]
+    robust: bool,
+    /// Identity components used (default: all).
+    #[arg(long)]
+    identity_components: Option<usize>,
+    /// Expression components used (default: all).
+    #[arg(long)]
+    expression_components: Option<usize>,
+}
+
+impl FitArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let FitArgs {
+            model: m,
+            mesh,
+            observed,
+            out,
+            report,
+            uncertainty,
+            no_pose,
+            robust,
+            identity_components,
+            expression_components,
+        } = self;
+        fit(FitRequest {
+            model: &m,
+            mesh: &mesh,
+            observed: observed.as_deref(),
+            out: &out,
+            report: report.as_deref(),
+            uncertainty: uncertainty.as_deref(),
+            rigid: !no_pose,
+            robust,
+            identity_components,
+            expression_components,
+            reconstruct_blend_rings: None,
+            json,
+        })
+    }
+}
+
+/// `morphface reconstruct`.
+#[derive(clap::Args)]
+pub(crate) struct ReconstructArgs {
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    mesh: PathBuf,
+    #[arg(long)]
+    observed: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// Rings of observed vertices over which registered and model faces are blended.
+    #[arg(long, default_value_t = 4)]
+    blend_rings: usize,
+    /// Do not fit a pose (rotation and translation; scale from the mean
+    /// face's alignment): the mesh is already in the model's frame.
+    #[arg(long)]
+    no_pose: bool,
+    #[arg(long)]
+    report: Option<PathBuf>,
+    #[arg(long)]
+    uncertainty: Option<PathBuf>,
+}
+
+impl ReconstructArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let ReconstructArgs {
+            model: m,
+            mesh,
+            observed,
+            out,
+            blend_rings,
+            no_pose,
+            report,
+            uncertainty,
+        } = self;
+        fit(FitRequest {
+            model: &m,
+            mesh: &mesh,
+            observed: Some(&observed),
+            out: &out,
+            report: report.as_deref(),
+            uncertainty: uncertainty.as_deref(),
+            rigid: !no_pose,
+            robust: false,
+            identity_components: None,
+            expression_components: None,
+            reconstruct_blend_rings: Some(blend_rings),
+            json,
+        })
+    }
+}
+
+/// `morphface export-model`.
+#[derive(clap::Args)]
+pub(crate) struct ExportModelArgs {
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    format: String,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+impl ExportModelArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let ExportModelArgs { model: m, format, out } = self;
+        emit(json, export(&m, &format, &out))
+    }
+}
+
+/// `morphface import-model`.
+#[derive(clap::Args)]
+pub(crate) struct ImportModelArgs {
+    #[arg(long)]
+    format: String,
+    #[arg(long = "in")]
+    input: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// Standard deviation given to the ICT blendshape weights.
+    #[arg(long, default_value_t = 0.5)]
+    expression_sd: f64,
+}
+
+impl ImportModelArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let ImportModelArgs {
+            format,
+            input,
+            out,
+            expression_sd,
+        } = self;
+        emit(json, import(&format, &input, &out, expression_sd))
+    }
+}
+
+/// `morphface evaluate`.
+#[derive(clap::Args)]
+pub(crate) struct EvaluateArgs {
+    #[arg(long)]
+    manifest: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// Identities left out in turn (spread over the set).
+    #[arg(long, default_value_t = 10)]
+    folds: usize,
+    /// Random samples for specificity.
+    #[arg(long, default_value_t = 100)]
+    samples: usize,
+}
+
+impl EvaluateArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let EvaluateArgs {
+            manifest,
+            out,
+            folds,
+            samples,
+        } = self;
+        emit(json, evaluate(&manifest, &out, folds, samples))
+    }
 }
