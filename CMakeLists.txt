@@ -35,12 +35,21 @@ set(MORPHFACE_STATIC "${_out}/${CMAKE_STATIC_LIBRARY_PREFIX}morphface${CMAKE_STA
 # which the scan resampling compiles in.
 set(MORPHFACE_STATIC_DEPS Threads::Threads dl m rt util stdc++)
 
+# The shared library's SONAME follows the C ABI version (src/ffi/version.rs),
+# so that consumers record the ABI name, not the development symlink.
+set(_soname_flags "")
+if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
+  set(_soname_flags -C link-arg=-Wl,-soname,libmorphface.so.${MORPHFACE_ABI_VERSION})
+endif()
 # cargo decides itself what is out of date, so the command always runs.
 add_custom_target(morphface_cargo ALL
-  # --no-default-features: the library alone, without the CLI's crates.
-  COMMAND "${CARGO}" build --locked --lib --no-default-features --profile ${MORPHFACE_CARGO_PROFILE}
+  # --no-default-features: the library alone, without the CLI's crates. The C
+  # libraries are crate types of this build only (Cargo.toml lists the rlib).
+  COMMAND "${CARGO}" rustc --locked --lib --crate-type cdylib,staticlib --no-default-features
+          --profile ${MORPHFACE_CARGO_PROFILE}
           --manifest-path "${CMAKE_CURRENT_SOURCE_DIR}/Cargo.toml"
           --target-dir "${MORPHFACE_CARGO_TARGET_DIR}"
+          -- ${_soname_flags}
   # Build-tree executables look the library up by its SONAME.
   COMMAND "${CMAKE_COMMAND}" -E create_symlink libmorphface.so "${_out}/libmorphface.so.${MORPHFACE_ABI_VERSION}"
   BYPRODUCTS "${MORPHFACE_SHARED}" "${MORPHFACE_STATIC}"
