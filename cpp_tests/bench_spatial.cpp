@@ -37,7 +37,7 @@ template <typename F> void split(std::size_t n, unsigned threads, F&& body) {
 }  // namespace
 
 int main() {
-    const std::string path = support::data_dir() + "/scans/flame-demo/scan.ply";
+    const std::string path = support::bundled_data_dir() + "/scans/flame-demo/scan.ply";
     const auto scan = morphface::Mesh::load(path);
     const PlainMesh plain = support::to_plain(scan);
     const auto v = scan.vertices();

@@ -10,8 +10,8 @@
 
 namespace {
 
-const std::string kScan = support::data_dir() + "/scans/james/james.obj";
-const std::string kLandmarks = support::data_dir() + "/scans/james/james_landmarks_ibug68.txt";
+const std::string kScan = support::bundled_data_dir() + "/scans/james/james.obj";
+const std::string kLandmarks = support::bundled_data_dir() + "/scans/james/james_landmarks_ibug68.txt";
 
 TEST(Register, CApiGivesTheSameMeshAsTheRustPath) {
     const auto templ = morphface::Template::default_ict();

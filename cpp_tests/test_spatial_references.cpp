@@ -29,8 +29,8 @@ std::vector<std::vector<morphface::Point>> query_sets(const std::string& scan_na
     std::vector<std::vector<morphface::Point>> sets{tv};
     std::string lm;
     std::size_t first = 0;
-    if (scan_name == "james") lm = support::data_dir() + "/scans/james/james_landmarks_ibug68.txt";
-    if (scan_name == "flame-demo") lm = support::data_dir() + "/scans/flame-demo/scan_landmarks_ibug51.txt", first = 17;
+    if (scan_name == "james") lm = support::bundled_data_dir() + "/scans/james/james_landmarks_ibug68.txt";
+    if (scan_name == "flame-demo") lm = support::bundled_data_dir() + "/scans/flame-demo/scan_landmarks_ibug51.txt", first = 17;
     if (lm.empty()) return sets;
     const auto scan_lm = morphface::load_landmarks(lm);
     const auto idx = template_landmarks();
@@ -127,7 +127,7 @@ Eigen::Matrix4d matrix(const mf_similarity& t) {
 }
 
 TEST(Alignment, SimilarityMatchesPclSvdAndEigenUmeyama) {
-    const auto james = morphface::Mesh::load(support::data_dir() + "/scans/james/james.obj");
+    const auto james = morphface::Mesh::load(support::bundled_data_dir() + "/scans/james/james.obj");
     Vectors src;
     for (const auto& p : james.vertices()) src.push_back({double(float(p[0])), double(float(p[1])), double(float(p[2]))});
     const Eigen::Affine3d truth = Eigen::Translation3d(12.0, -30.0, 7.5) *
@@ -160,7 +160,7 @@ TEST(Alignment, SimilarityMatchesPclSvdAndEigenUmeyama) {
 }
 
 TEST(Alignment, IcpRecoversAKnownMotionOnARealScanLikePcl) {
-    const auto scan = morphface::Mesh::load(support::data_dir() + "/scans/nricp/faceTarget.ply");
+    const auto scan = morphface::Mesh::load(support::bundled_data_dir() + "/scans/nricp/faceTarget.ply");
     const auto v = scan.vertices();
     const morphface::SurfaceIndex target(scan);
     // A small known motion: 4 degrees and 3 % of the face size.
@@ -196,7 +196,7 @@ TEST(Alignment, IcpRecoversAKnownMotionOnARealScanLikePcl) {
 }
 
 TEST(Alignment, TwoWrongLandmarksOfSixtyEightDoNotRuinThePose) {
-    const auto lm = morphface::load_landmarks(support::data_dir() + "/scans/james/james_landmarks_ibug68.txt");
+    const auto lm = morphface::load_landmarks(support::bundled_data_dir() + "/scans/james/james_landmarks_ibug68.txt");
     ASSERT_EQ(lm.size(), 68u);
     const Eigen::Affine3d truth = Eigen::Translation3d(100, -50, 30) * Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized());
     std::vector<morphface::Point> dst;

@@ -14,6 +14,9 @@
 namespace support {
 
 // ../shared/data beside the project, or $MORPHFACE_DATA.
+// The data that ships with the project (data/: template, prior, real scans).
+inline std::string bundled_data_dir() { return std::string(MORPHFACE_SOURCE_DIR) + "/data"; }
+
 inline std::string data_dir() {
     if (const char* d = std::getenv("MORPHFACE_DATA")) return d;
     return std::string(MORPHFACE_SOURCE_DIR) + "/../shared/data";
@@ -25,7 +28,7 @@ struct RealMesh {
 
 // The default template (shipped with the project) and every real scan.
 inline std::vector<RealMesh> real_meshes() {
-    const std::string d = data_dir() + "/scans/";
+    const std::string d = bundled_data_dir() + "/scans/";
     return {{"ict-template", std::string(MORPHFACE_SOURCE_DIR) + "/data/template/ict_neutral.ply"},
             {"james", d + "james/james.obj"},
             {"flame-demo", d + "flame-demo/scan.ply"},

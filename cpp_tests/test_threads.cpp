@@ -9,8 +9,8 @@
 
 namespace {
 
-const std::string kScan = support::data_dir() + "/scans/james/james.obj";
-const std::string kLandmarks = support::data_dir() + "/scans/james/james_landmarks_ibug68.txt";
+const std::string kScan = support::bundled_data_dir() + "/scans/james/james.obj";
+const std::string kLandmarks = support::bundled_data_dir() + "/scans/james/james_landmarks_ibug68.txt";
 const std::string kIct = support::data_dir() + "/ict-face/ict_face_only.npz";
 
 std::vector<morphface::Point> fit_face(const morphface::Model& model, std::uint64_t seed) {

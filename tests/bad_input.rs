@@ -418,7 +418,7 @@ fn non_manifold_edges() {
     assert!(report.triangles_detached >= 1);
     assert!(Edges::new(&r).non_manifold_edges().is_empty());
     // The real FLAME scan has 11; it registers with a small surface error.
-    let data = common::data_dir().join("scans/flame-demo");
+    let data = common::bundled_data_dir().join("scans/flame-demo");
     let mesh = io::read_mesh(data.join("scan.ply")).unwrap();
     assert_eq!(Edges::new(&mesh).non_manifold_edges().len(), 11);
     // Its 51 landmarks are iBUG 17-67 (no jaw line).
@@ -717,7 +717,7 @@ fn model_file_from_a_newer_format_version() {
 
 /// Every supported file written from a real mesh, with its reader.
 fn sample_files(dir: &Path) -> Vec<(std::path::PathBuf, bool)> {
-    let mesh = io::read_mesh(common::data_dir().join("scans/nricp/faceTarget.ply")).unwrap();
+    let mesh = io::read_mesh(common::bundled_data_dir().join("scans/nricp/faceTarget.ply")).unwrap();
     let mut files = Vec::new();
     for (name, binary) in [
         ("a.ply", false),

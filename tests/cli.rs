@@ -49,7 +49,7 @@ fn inspect_reports_structure_and_problems() {
     assert_eq!(r["boundary_loop_lengths"].as_array().unwrap().len(), 4);
     assert_eq!(r["problems"]["non_manifold_edges"], 0);
 
-    let flame = common::data_dir().join("scans/flame-demo/scan.ply");
+    let flame = common::bundled_data_dir().join("scans/flame-demo/scan.ply");
     let out = morphface(&["inspect", flame.to_str().unwrap(), "--json"]);
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(r["units_guess"], "Metres");
@@ -188,7 +188,7 @@ fn convert_repairs_and_keeps_landmarks_on_their_vertices() {
 #[test]
 fn repair_align_and_denoise() {
     let dir = tempfile::tempdir().unwrap();
-    let flame = common::data_dir().join("scans/flame-demo/scan.ply");
+    let flame = common::bundled_data_dir().join("scans/flame-demo/scan.ply");
     let repaired = dir.path().join("flame.ply");
     let out = morphface(&["repair", flame.to_str().unwrap(), repaired.to_str().unwrap(), "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -199,7 +199,7 @@ fn repair_align_and_denoise() {
         r["vertices_out"].as_u64().unwrap() as usize
     );
     // James (mm) into the template's frame (cm): scale about 0.1, the jaw landmarks agree.
-    let james = common::data_dir().join("scans/james");
+    let james = common::bundled_data_dir().join("scans/james");
     let aligned = dir.path().join("james.ply");
     let out = morphface(&[
         "align",
@@ -261,7 +261,7 @@ fn repair_align_and_denoise() {
 #[test]
 fn landmarks_are_detected_checked_and_registered_from() {
     let dir = tempfile::tempdir().unwrap();
-    let james = common::data_dir().join("scans/james");
+    let james = common::bundled_data_dir().join("scans/james");
     let scan = james.join("james.obj");
     // The annotation with the nose tip moved by 3 cm: the check flags it.
     let annotated = morphface::io::landmarks::read_landmarks(james.join("james_landmarks_ibug68.txt"))

@@ -60,7 +60,7 @@ fn patch(mesh: &TriMesh, count: usize) -> (TriMesh, Vec<u32>) {
 #[test]
 #[ignore = "writes the committed seed corpora; run by hand"]
 fn write_fuzz_seeds() {
-    let data = common::data_dir();
+    let data = common::bundled_data_dir();
     for (name, path) in common::real_scans() {
         let mesh = io::read_mesh(&path).unwrap();
         let (p, _) = patch(&mesh, 120);

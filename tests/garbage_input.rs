@@ -15,7 +15,7 @@ fn seeds() -> &'static Vec<(Format, Vec<u8>)> {
     static SEEDS: OnceLock<Vec<(Format, Vec<u8>)>> = OnceLock::new();
     SEEDS.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
-        let nricp = common::data_dir().join("scans/nricp/faceSource.ply");
+        let nricp = common::bundled_data_dir().join("scans/nricp/faceSource.ply");
         let mesh = morphface::io::read_mesh(&nricp).unwrap();
         let mut out = vec![(Format::Ply, std::fs::read(&nricp).unwrap())];
         for (format, ext, binary) in [

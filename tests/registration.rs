@@ -236,9 +236,9 @@ fn real_scans_register_with_small_surface_error() {
         ),
     ];
     for (scan_path, lm_path) in cases {
-        let mut scan = morphface::io::read_mesh(common::data_dir().join(scan_path)).unwrap();
+        let mut scan = morphface::io::read_mesh(common::bundled_data_dir().join(scan_path)).unwrap();
         morphface::mesh::repair::repair(&mut scan, &Default::default()).unwrap();
-        let lm = morphface::io::landmarks::read_landmarks(common::data_dir().join(lm_path))
+        let lm = morphface::io::landmarks::read_landmarks(common::bundled_data_dir().join(lm_path))
             .unwrap()
             .points;
         // 51 points are iBUG 17-67.

@@ -40,8 +40,8 @@ fn template_aligns_onto_real_scans_from_landmarks() {
         ),
     ];
     for (scan_path, lm_path, first, cm_to_scan) in cases {
-        let scan = read_mesh(common::data_dir().join(scan_path)).unwrap();
-        let scan_lm = read_landmarks(common::data_dir().join(lm_path)).unwrap();
+        let scan = read_mesh(common::bundled_data_dir().join(scan_path)).unwrap();
+        let scan_lm = read_landmarks(common::bundled_data_dir().join(lm_path)).unwrap();
         let src: Vec<Point3<f64>> = (0..scan_lm.points.len())
             .map(|i| t.positions[lm[first + i] as usize])
             .collect();
@@ -92,7 +92,7 @@ fn template_aligns_onto_real_scans_from_landmarks() {
 /// under 1 degree), on the real landmark set of the James scan (mm).
 #[test]
 fn two_wrong_landmarks_of_68_do_not_ruin_the_pose() {
-    let lm = read_landmarks(common::data_dir().join("scans/james/james_landmarks_ibug68.txt")).unwrap();
+    let lm = read_landmarks(common::bundled_data_dir().join("scans/james/james_landmarks_ibug68.txt")).unwrap();
     let truth = Similarity {
         scale: 1.0,
         rotation: Rotation3::from_euler_angles(0.5, -0.2, 1.2),
@@ -117,7 +117,7 @@ fn two_wrong_landmarks_of_68_do_not_ruin_the_pose() {
 #[test]
 fn closest_command_writes_points_distances_and_faces() {
     let dir = tempfile::tempdir().unwrap();
-    let scan = common::data_dir().join("scans/nricp/faceTarget.ply");
+    let scan = common::bundled_data_dir().join("scans/nricp/faceTarget.ply");
     let mesh = read_mesh(&scan).unwrap();
     let points = dir.path().join("q.txt");
     let q: Vec<Point3<f64>> = mesh
@@ -163,7 +163,7 @@ fn closest_command_writes_points_distances_and_faces() {
 /// good, poor and out-of-range hints and with a distance limit.
 #[test]
 fn hinted_closest_points_equal_unhinted_ones() {
-    let scan = read_mesh(common::data_dir().join("scans/flame-demo/scan.ply")).unwrap();
+    let scan = read_mesh(common::bundled_data_dir().join("scans/flame-demo/scan.ply")).unwrap();
     let index = SurfaceIndex::new(&scan).unwrap();
     let bbox_diag = {
         let (lo, hi) = scan.positions.iter().fold(

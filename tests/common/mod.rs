@@ -6,6 +6,12 @@ use std::path::PathBuf;
 /// `../shared/data` beside the project (or `$MORPHFACE_DATA`). The real
 /// scans are part of what the tests check, so a missing folder is a failure,
 /// not a skip.
+/// The data that ships with the project (`data/`: the template, its prior,
+/// the real scans): present on every clone.
+pub fn bundled_data_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data")
+}
+
 pub fn data_dir() -> PathBuf {
     let dir = std::env::var_os("MORPHFACE_DATA")
         .map(PathBuf::from)
@@ -24,7 +30,7 @@ pub fn ict_npz() -> PathBuf {
 
 /// The real scans: (name, mesh path, landmark path if any).
 pub fn real_scans() -> Vec<(&'static str, PathBuf)> {
-    let d = data_dir().join("scans");
+    let d = bundled_data_dir().join("scans");
     vec![
         ("james", d.join("james/james.obj")),
         ("flame-demo", d.join("flame-demo/scan.ply")),
