@@ -28,6 +28,13 @@ with h5py.File(path, "r") as h:
         assert r["cells"][()].max() < n
         print(f"{group}: mean {m['mean'].shape}, pcaBasis {m['pcaBasis'].shape} (orthonormal to {off:.1e}), "
               f"pcaVariance {m['pcaVariance'].shape}, points {r['points'].shape}, cells {r['cells'].shape}")
+    # The colour model every BFM 2017 reader opens: RGB in [0, 1], here with no components.
+    c = h["color/model"]
+    assert c["mean"].shape == (3 * n,) and c["pcaBasis"].shape[0] == 3 * n, (c["mean"].shape, c["pcaBasis"].shape)
+    assert c["pcaVariance"].shape == (c["pcaBasis"].shape[1],)
+    assert np.all((c["mean"][()] >= 0) & (c["mean"][()] <= 1)), "colour outside [0, 1]"
+    assert h["color/representer"].attrs["colorspace"] == "RGB"
+    print(f"color: mean {c['mean'].shape}, pcaBasis {c['pcaBasis'].shape}")
     assert np.allclose(h["shape/representer/points"][()].T.reshape(-1), h["shape/model/mean"][()], atol=1e-5)
     print("version", int(h["version/majorVersion"][()]), int(h["version/minorVersion"][()]))
     assert (int(h["version/majorVersion"][()]), int(h["version/minorVersion"][()])) == (0, 9)

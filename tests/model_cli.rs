@@ -368,7 +368,7 @@ fn import_and_export_models() {
         // h5py sees the BFM 2017 paths and shapes (when ./run test provides a Python with h5py).
         if let Some(python) = std::env::var_os("MORPHFACE_PYTHON") {
             let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/check_bfm2017_h5.py");
-            let out = Command::new(python)
+            let out = Command::new(&python)
                 .arg(script)
                 .arg(&h5)
                 .args(["9409", "18461", "100", "53"])
@@ -378,6 +378,33 @@ fn import_and_export_models() {
             assert!(
                 out.status.success(),
                 "h5py check: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            // eos (eos-py) builds its MorphableModel from the file's shape,
+            // expression and colour groups, as its BFM 2017 recipe does, and
+            // draws morphface's face for the same coefficients.
+            let coefficients = dir.path().join("coefficients.txt");
+            let line = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" ");
+            std::fs::write(
+                &coefficients,
+                format!("{}\n{}\n", line(&c.identity), line(&c.expression)),
+            )
+            .unwrap();
+            let expected = dir.path().join("expected.txt");
+            let text: String = p.iter().map(|v| format!("{} {} {}\n", v.x, v.y, v.z)).collect();
+            std::fs::write(&expected, text).unwrap();
+            let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/check_bfm2017_eos.py");
+            let out = Command::new(&python)
+                .arg(script)
+                .arg(&h5)
+                .arg(&coefficients)
+                .arg(&expected)
+                .output()
+                .unwrap();
+            println!("{}", String::from_utf8_lossy(&out.stdout));
+            assert!(
+                out.status.success(),
+                "eos check: {}",
                 String::from_utf8_lossy(&out.stderr)
             );
         }

@@ -11,6 +11,7 @@
 //! | `/shape/representer/points` | (3, n) f32 | the mean's points, one per column |
 //! | `/shape/representer/cells` | (3, f) u32 | triangles, one per column |
 //! | `/expression/model/...`, `/expression/representer/...` | as above | expression offsets (mean offset, basis, variances) |
+//! | `/color/model/...`, `/color/representer/...` | as above | vertex colour, RGB in [0, 1]: a uniform grey with no components (models here have no colour) |
 //! | `/version/majorVersion`, `/version/minorVersion` | scalar i32 | 0, 9 |
 //! | `/metadata/morphface/landmarks` | (l,) i32 | this library's landmark vertices |
 //!
@@ -71,58 +72,18 @@ fn write_file(model: &MorphableModel, path: &Path) -> Result<(), ModelError> {
     let cells: Vec<u32> = (0..3).flat_map(|c| model.triangles.iter().map(move |t| t[c])).collect();
     for (name, sub) in [("shape", &model.identity), ("expression", &model.expression)] {
         let group = file.create_group(name).map_err(err(name))?;
-        let m = group.create_group("model").map_err(err("model"))?;
-        let d = sub.dimension();
-        let k = sub.components();
-        let mean: Vec<f32> = sub.mean.iter().map(|&x| x as f32).collect();
-        m.new_dataset::<f32>()
-            .shape(d)
-            .create("mean")
-            .and_then(|ds| ds.write_raw(&mean))
-            .map_err(err("mean"))?;
-        // Row-major (3n, k): element (i, j) is direction j's coordinate i.
-        let mut basis = vec![0f32; d * k];
-        for j in 0..k {
-            for (i, &u) in sub.direction(j).iter().enumerate() {
-                basis[i * k + j] = u as f32;
-            }
-        }
-        m.new_dataset::<f32>()
-            .shape((d, k))
-            .create("pcaBasis")
-            .and_then(|ds| ds.write_raw(&basis))
-            .map_err(err("pcaBasis"))?;
-        let var: Vec<f32> = sub.variances.iter().map(|&x| x as f32).collect();
-        m.new_dataset::<f32>()
-            .shape(k)
-            .create("pcaVariance")
-            .and_then(|ds| ds.write_raw(&var))
-            .map_err(err("pcaVariance"))?;
-        m.new_dataset::<f32>()
-            .shape(())
-            .create("noiseVariance")
-            .and_then(|ds| ds.write_scalar(&(sub.noise_variance as f32)))
-            .map_err(err("noiseVariance"))?;
-        let r = group.create_group("representer").map_err(err("representer"))?;
-        r.new_dataset::<f32>()
-            .shape((3, n))
-            .create("points")
-            .and_then(|ds| ds.write_raw(&points))
-            .map_err(err("points"))?;
-        r.new_dataset::<u32>()
-            .shape((3, model.triangles.len()))
-            .create("cells")
-            .and_then(|ds| ds.write_raw(&cells))
-            .map_err(err("cells"))?;
-        for (key, value) in [("datasetType", "POLYGON_MESH"), ("name", "morphface")] {
-            let text: VarLenUnicode = value.parse().expect("ASCII text");
-            r.new_attr::<VarLenUnicode>()
-                .shape(())
-                .create(key)
-                .and_then(|a| a.write_scalar(&text))
-                .map_err(err(key))?;
-        }
+        write_subspace(&group, sub, path)?;
+        write_representer(&group, &points, &cells, n, model.triangles.len(), path)?;
     }
+    // Every BFM 2017 file has a colour model, and readers (eos's conversion
+    // recipe, Scalismo-faces, the Basel viewer) open it unconditionally. This
+    // library's models have no colour yet: a uniform mid grey (RGB in [0, 1])
+    // with no components, which draws the same for every coefficient vector.
+    let colour = Subspace::empty(vec![NO_COLOUR; 3 * n]);
+    let group = file.create_group("color").map_err(err("color"))?;
+    write_subspace(&group, &colour, path)?;
+    let representer = write_representer(&group, &points, &cells, n, model.triangles.len(), path)?;
+    write_text_attr(&representer, "colorspace", "RGB", path)?;
     let version = file.create_group("version").map_err(err("version"))?;
     for (key, value) in [("majorVersion", 0i32), ("minorVersion", 9)] {
         version
@@ -146,17 +107,96 @@ fn write_file(model: &MorphableModel, path: &Path) -> Result<(), ModelError> {
         ("provenance", model.provenance.clone()),
         ("expression_labels", model.expression_labels.join("\n")),
     ] {
-        let text: VarLenUnicode = value
-            .parse()
-            .map_err(|e| ModelError::Invalid(format!("{key} cannot be stored as HDF5 text: {e:?}")))?;
-        meta.new_attr::<VarLenUnicode>()
-            .shape(())
-            .create(key)
-            .and_then(|a| a.write_scalar(&text))
-            .map_err(err(key))?;
+        write_text_attr(&meta, key, &value, path)?;
     }
     file.close().map_err(err("close"))?;
     Ok(())
+}
+
+/// The grey of the colour model written for models without colour.
+pub const NO_COLOUR: f64 = 0.7;
+
+fn write_text_attr(location: &h5::Location, key: &str, value: &str, path: &Path) -> Result<(), ModelError> {
+    let text: VarLenUnicode = value
+        .parse()
+        .map_err(|e| ModelError::Invalid(format!("{key} cannot be stored as HDF5 text: {e:?}")))?;
+    location
+        .new_attr::<VarLenUnicode>()
+        .shape(())
+        .create(key)
+        .and_then(|a| a.write_scalar(&text))
+        .map_err(|e| h5_error(path, key, e))
+}
+
+/// `group/model`: mean, pcaBasis (row-major (d, k)), pcaVariance, noiseVariance.
+fn write_subspace(group: &h5::Group, sub: &Subspace, path: &Path) -> Result<(), ModelError> {
+    let err = |what: &str| {
+        let what = what.to_string();
+        move |e: h5::Error| h5_error(path, &what, e)
+    };
+    let m = group.create_group("model").map_err(err("model"))?;
+    let d = sub.dimension();
+    let k = sub.components();
+    let mean: Vec<f32> = sub.mean.iter().map(|&x| x as f32).collect();
+    m.new_dataset::<f32>()
+        .shape(d)
+        .create("mean")
+        .and_then(|ds| ds.write_raw(&mean))
+        .map_err(err("mean"))?;
+    // Row-major (3n, k): element (i, j) is direction j's coordinate i.
+    let mut basis = vec![0f32; d * k];
+    for j in 0..k {
+        for (i, &u) in sub.direction(j).iter().enumerate() {
+            basis[i * k + j] = u as f32;
+        }
+    }
+    m.new_dataset::<f32>()
+        .shape((d, k))
+        .create("pcaBasis")
+        .and_then(|ds| ds.write_raw(&basis))
+        .map_err(err("pcaBasis"))?;
+    let var: Vec<f32> = sub.variances.iter().map(|&x| x as f32).collect();
+    m.new_dataset::<f32>()
+        .shape(k)
+        .create("pcaVariance")
+        .and_then(|ds| ds.write_raw(&var))
+        .map_err(err("pcaVariance"))?;
+    m.new_dataset::<f32>()
+        .shape(())
+        .create("noiseVariance")
+        .and_then(|ds| ds.write_scalar(&(sub.noise_variance as f32)))
+        .map_err(err("noiseVariance"))?;
+    Ok(())
+}
+
+/// `group/representer`: the mean face's points (3, n) and cells (3, f).
+fn write_representer(
+    group: &h5::Group,
+    points: &[f32],
+    cells: &[u32],
+    n: usize,
+    f: usize,
+    path: &Path,
+) -> Result<h5::Group, ModelError> {
+    let err = |what: &str| {
+        let what = what.to_string();
+        move |e: h5::Error| h5_error(path, &what, e)
+    };
+    let r = group.create_group("representer").map_err(err("representer"))?;
+    r.new_dataset::<f32>()
+        .shape((3, n))
+        .create("points")
+        .and_then(|ds| ds.write_raw(points))
+        .map_err(err("points"))?;
+    r.new_dataset::<u32>()
+        .shape((3, f))
+        .create("cells")
+        .and_then(|ds| ds.write_raw(cells))
+        .map_err(err("cells"))?;
+    for (key, value) in [("datasetType", "POLYGON_MESH"), ("name", "morphface")] {
+        write_text_attr(&r, key, value, path)?;
+    }
+    Ok(r)
 }
 
 /// Reads a BFM 2017 / statismo file (this library's or another's).
