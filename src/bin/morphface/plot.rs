@@ -1,4 +1,4 @@
-//! PNG line plots of curves over the number of components.
+//! PNG line plots of curves over the number of components, and the colour range the pictures take.
 
 use super::Result;
 use morphface::model::evaluate::CurvePoint;
@@ -215,4 +215,13 @@ pub fn render_panels(
     .map_err(|e| format!("{}: {e}", path.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(())
+}
+
+/// A colour scale's `--range LOW,HIGH`.
+pub(crate) fn parse_range(r: &str) -> Result<[f64; 2]> {
+    let v: Vec<f64> = r.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+    match v[..] {
+        [lo, hi] if lo.is_finite() && hi.is_finite() && hi > lo => Ok([lo, hi]),
+        _ => Err(format!("--range takes LOW,HIGH with LOW < HIGH, got '{r}'")),
+    }
 }

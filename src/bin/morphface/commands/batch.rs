@@ -1,6 +1,6 @@
 //! Batch registration from a manifest: parallel, resumable, shardable.
 
-use super::{Result, emit};
+use crate::{Result, emit};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -34,7 +34,7 @@ impl Row {
 
 fn read_rows(path: &Path) -> Result<Vec<Row>> {
     let base = path.parent().unwrap_or(Path::new("."));
-    let table = super::table::read_columns(path, &["scan", "landmarks", "identity", "expression"])?;
+    let table = crate::table::read_columns(path, &["scan", "landmarks", "identity", "expression"])?;
     Ok(table
         .into_iter()
         .enumerate()
@@ -142,7 +142,7 @@ pub fn run(
                     // The report goes last: written (atomically) only once the mesh is complete.
                     let tmp_report = log_dir.join(format!("{name}.json.pending"));
                     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        super::registration::register(
+                        crate::registration::register(
                             &row.scan,
                             row.landmarks.as_deref(),
                             &mesh,
@@ -153,7 +153,7 @@ pub fn run(
                             prior,
                             method,
                             None,
-                            super::registration::Output::Quiet,
+                            crate::registration::Output::Quiet,
                         )
                     }))
                     .unwrap_or_else(|_| Err("internal error (panic) while registering".into()));

@@ -1,6 +1,6 @@
 //! The scanner simulator: scans with known correspondence from the ICT model.
 
-use super::{Result, emit};
+use crate::{Result, emit};
 use morphface::io::{self, WriteOptions};
 use morphface::mesh::TriMesh;
 use std::path::{Path, PathBuf};
