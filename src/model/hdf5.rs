@@ -114,7 +114,7 @@ fn write_file(model: &MorphableModel, path: &Path) -> Result<(), ModelError> {
 }
 
 /// The grey of the colour model written for models without colour.
-pub const NO_COLOUR: f64 = 0.7;
+const NO_COLOUR: f64 = 0.7;
 
 fn write_text_attr(location: &h5::Location, key: &str, value: &str, path: &Path) -> Result<(), ModelError> {
     let text: VarLenUnicode = value
