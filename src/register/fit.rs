@@ -11,9 +11,11 @@ use crate::linalg::SpdSolver;
 use crate::mesh::TriMesh;
 use crate::mesh::deformation::{DeformationGradient, NormalColumn, deformation_smoothness, normal_column};
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
+use crate::mesh::resample::mean_edge_length_estimate;
 use crate::spatial::SurfaceIndex;
 use crate::spatial::correspondence::{self, Correspondence, DistanceLimit, RobustWeight, Status, Target};
 use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
 use sprs::{CsMat, TriMat};
 use std::time::Instant;
 
@@ -94,6 +96,7 @@ pub fn fit(
     let stages = schedule.stiffness.len();
     let mut current = mesh.clone();
     let mut previous: Option<Vec<Correspondence>> = None;
+    let mut scan_to_template = ScanToTemplate::new(scan, edge, schedule.scan_to_template);
     for (stage, &alpha) in schedule.stiffness.iter().enumerate() {
         let s = if stages > 1 {
             stage as f64 / (stages - 1) as f64
@@ -152,6 +155,11 @@ pub fn fit(
                 }
             }
             constraints.add_boundary_targets(template, &v, limit * edge, &mut targets);
+            if let Some(reverse) = scan_to_template.as_mut() {
+                let t = Instant::now();
+                reverse.add_targets(&current, &normals, limit * edge, rules.robust, &mut targets);
+                timings.correspondences += t.elapsed().as_secs_f64();
+            }
             // One factorisation per stage, with the weights of its first
             // iteration. Later iterations keep each vertex's total weight:
             // a larger new weight is capped, and what a smaller one leaves
@@ -261,4 +269,95 @@ pub fn fit(
         correspondences: previous,
         log,
     })
+}
+
+/// The scan-to-template data term: each scan point pulls the closest point
+/// of the current template surface, the pull shared by that triangle's
+/// vertices in proportion to its barycentric coordinates (a diagonal term,
+/// so the stage's factorisation serves it; at a fixed point the shared
+/// pull is the point's own).
+struct ScanToTemplate {
+    /// Scan points used (a stride over the scan's vertices where it is much
+    /// denser than the template), with their normals.
+    points: Vec<Point3<f64>>,
+    normals: Vec<Vector3<f64>>,
+    /// The template triangle each point met last time (the search's hint).
+    hints: Vec<u32>,
+    /// Weight per point: the relative weight times the point's share of
+    /// scan area over a template vertex's.
+    weight: f64,
+}
+
+impl ScanToTemplate {
+    /// `None` when `relative_weight` is 0 (the term is off).
+    fn new(scan: &SurfaceIndex, edge: f64, relative_weight: f64) -> Option<ScanToTemplate> {
+        let mesh = scan.mesh();
+        let scan_edge = mean_edge_length_estimate(mesh);
+        if !(relative_weight > 0.0 && scan_edge > 0.0 && edge > 0.0) {
+            return None;
+        }
+        // About one point per template vertex is enough (facebench dev: 1.950
+        // against 1.948 mm with two, at 2/3 of the cost); a denser scan is strided.
+        let per_vertex = (edge / scan_edge).powi(2);
+        let stride = (per_vertex.floor() as usize).max(1);
+        let normals = vertex_normals(mesh, NormalWeighting::Angle);
+        // Unreferenced vertices have a zero normal: they are no surface.
+        let (points, normals): (Vec<_>, Vec<_>) = (0..mesh.vertex_count())
+            .step_by(stride)
+            .filter(|&k| normals[k] != Vector3::zeros())
+            .map(|k| (mesh.positions[k], normals[k]))
+            .unzip();
+        Some(ScanToTemplate {
+            hints: vec![u32::MAX; points.len()],
+            weight: relative_weight * stride as f64 / per_vertex,
+            points,
+            normals,
+        })
+    }
+
+    /// Adds the pulls on `current` (vertex normals `normals`) of the points
+    /// within `limit` whose closest point is inside the template (not on a
+    /// boundary: scan beyond the template's neck or in its eye holes has
+    /// nothing to pull) and faces the same way (within the correspondence
+    /// rules' default 60°).
+    fn add_targets(
+        &mut self,
+        current: &TriMesh,
+        normals: &[Vector3<f64>],
+        limit: f64,
+        robust: Option<RobustWeight>,
+        targets: &mut Targets,
+    ) {
+        let Ok(index) = SurfaceIndex::new(current) else {
+            return;
+        };
+        let hits: Vec<_> = crate::parallel::install(|| {
+            self.points
+                .par_iter()
+                .zip(&self.hints)
+                .with_min_len(256)
+                .map(|(q, &hint)| index.closest_point_hinted(q, limit, hint))
+                .collect()
+        });
+        let cos_limit = 60f64.to_radians().cos();
+        for (k, hit) in hits.iter().enumerate() {
+            let Some(hit) = hit else { continue };
+            self.hints[k] = hit.triangle;
+            if index.is_on_boundary(hit) {
+                continue;
+            }
+            let triangle = current.triangles[hit.triangle as usize];
+            let normal: Vector3<f64> = (0..3).map(|j| normals[triangle[j] as usize] * hit.barycentric[j]).sum();
+            let length = normal.norm();
+            if length == 0.0 || normal.dot(&self.normals[k]) < cos_limit * length {
+                continue;
+            }
+            let residual = self.points[k] - hit.point;
+            let w = self.weight * robust.map_or(1.0, |r| r.weight(hit.distance));
+            for (j, &vertex) in triangle.iter().enumerate() {
+                let vertex = vertex as usize;
+                targets.add(vertex, w * hit.barycentric[j], &(current.positions[vertex] + residual));
+            }
+        }
+    }
 }

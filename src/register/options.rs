@@ -34,6 +34,12 @@ pub struct Schedule {
     pub robust_scale: f64,
     /// Hold the template's neck boundary on the plane it spans at the start.
     pub neck_plane: bool,
+    /// Weight of the scan-to-template data term, per unit of scan area
+    /// relative to the template-to-scan term (each scan point pulls the
+    /// closest point of the template surface); 0: off. It holds parts of the
+    /// template on the parts of the scan they should cover, which the
+    /// template's own closest points let slide away.
+    pub scan_to_template: f64,
 }
 
 impl Schedule {
@@ -49,6 +55,7 @@ impl Schedule {
             landmark_weight: [1.0, 0.1],
             robust_scale: 1.0,
             neck_plane: true,
+            scan_to_template: 0.0,
         }
     }
 
@@ -57,8 +64,11 @@ impl Schedule {
     /// the whole head as smoothly as a warp) and takes more iterations per
     /// stage, the landmarks are all that hold the face's parts in place
     /// along the surface, the data term tolerates the larger residuals of
-    /// the first stages, and the neck plane stays off (the template's neck
-    /// boundary is not the person's).
+    /// the first stages, the neck plane stays off (the template's neck
+    /// boundary is not the person's), and the scan also pulls the template,
+    /// which keeps it from sliding off the scanned surface's parts
+    /// (facebench dev: 2.036 -> 1.950 mm; the prior path gains 0.01 mm from
+    /// it at 30 % more time, so it is off there).
     pub fn without_prior() -> Schedule {
         Schedule {
             stiffness: vec![10000.0, 3000.0, 1000.0, 300.0, 100.0, 30.0, 10.0, 3.0],
@@ -66,6 +76,7 @@ impl Schedule {
             landmark_weight: [30.0, 3.0],
             robust_scale: 3.0,
             neck_plane: false,
+            scan_to_template: 0.5,
         }
     }
 
@@ -87,6 +98,7 @@ impl Schedule {
                 ("landmark_weight[0]", self.landmark_weight[0]),
                 ("landmark_weight[1]", self.landmark_weight[1]),
                 ("robust_scale", self.robust_scale),
+                ("scan_to_template", self.scan_to_template),
             ],
         )
     }
