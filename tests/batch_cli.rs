@@ -9,8 +9,22 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 fn morphface(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_morphface"))
+    morphface_with_env(args, &[])
+}
+
+fn morphface_with_env(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_morphface"));
+    for var in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_MIN",
+        "SLURM_ARRAY_TASK_STEP",
+    ] {
+        command.env_remove(var);
+    }
+    command
         .args(args)
+        .envs(env.iter().copied())
         .output()
         .expect("run morphface")
 }
@@ -149,21 +163,28 @@ fn batch_skips_failures_resumes_and_shards() {
     let registered = String::from_utf8(read(&full.join("registered.csv"))).unwrap();
     assert_eq!(registered.lines().count(), 6, "{registered}");
     assert!(registered.starts_with("mesh,identity,expression\n"));
-    // Two shards: exactly the unsharded outputs.
+    // Two shards, the first by --shard, the second as task 2 of a Slurm
+    // array 1-2: exactly the unsharded outputs.
     let sharded = dir.path().join("sharded");
-    for k in ["1/2", "2/2"] {
-        let out = morphface(&[
-            "batch",
-            "--manifest",
-            s(&manifest),
-            "--out",
-            s(&sharded),
-            "--shard",
-            k,
-            "--no-progress",
-        ]);
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    }
+    let batch = [
+        "batch",
+        "--manifest",
+        s(&manifest),
+        "--out",
+        s(&sharded),
+        "--no-progress",
+    ];
+    let out = morphface(&[&batch[..], &["--shard", "1/2"]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let slurm = [
+        ("SLURM_ARRAY_TASK_ID", "2"),
+        ("SLURM_ARRAY_TASK_COUNT", "2"),
+        ("SLURM_ARRAY_TASK_MIN", "1"),
+    ];
+    let out = morphface_with_env(&batch, &slurm);
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("3 in this shard"), "the Slurm task is shard 2 of 2: {log}");
     for i in 1..=5 {
         let name = std::fs::read_dir(full.join("registered"))
             .unwrap()

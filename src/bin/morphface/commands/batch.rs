@@ -62,6 +62,39 @@ fn parse_shard(s: &str) -> Result<(usize, usize)> {
     Ok((k - 1, n))
 }
 
+/// The shard of a Slurm array task, from its environment
+/// (`SLURM_ARRAY_TASK_ID`, `_COUNT`, `_MIN`, `_STEP`), as (K − 1, N):
+/// `--array=0-3`, `--array=1-4` and `--array=0-6:2` each give four shards.
+/// `None` outside an array job.
+fn slurm_shard(var: impl Fn(&str) -> Option<String>) -> Option<Result<(usize, usize)>> {
+    let id = var("SLURM_ARRAY_TASK_ID")?;
+    let number = |name: &str, default: Option<usize>| -> Result<usize> {
+        match var(name) {
+            Some(v) => v
+                .trim()
+                .parse()
+                .map_err(|_| format!("{name}='{v}' is not a non-negative integer")),
+            None => default.ok_or_else(|| format!("SLURM_ARRAY_TASK_ID is set but {name} is not")),
+        }
+    };
+    Some((|| {
+        let id: usize = id
+            .trim()
+            .parse()
+            .map_err(|_| format!("SLURM_ARRAY_TASK_ID='{id}' is not a non-negative integer"))?;
+        let count = number("SLURM_ARRAY_TASK_COUNT", None)?;
+        let min = number("SLURM_ARRAY_TASK_MIN", Some(0))?;
+        let step = number("SLURM_ARRAY_TASK_STEP", Some(1))?.max(1);
+        if id < min || (id - min) % step != 0 || (id - min) / step >= count {
+            return Err(format!(
+                "the Slurm array task {id} is not one of {count} tasks from {min} in steps of {step} \
+                 (an array with gaps, e.g. --array=1,5? give --shard K/N)"
+            ));
+        }
+        Ok(((id - min) / step, count))
+    })())
+}
+
 #[derive(Serialize)]
 struct MetricsRow {
     name: String,
@@ -90,7 +123,9 @@ pub fn run(
     let rows = read_rows(manifest)?;
     let (part, parts) = match shard {
         Some(s) => parse_shard(s)?,
-        None => (0, 1),
+        None => slurm_shard(|name| std::env::var(name).ok())
+            .transpose()?
+            .unwrap_or((0, 1)),
     };
     let mine: Vec<&Row> = rows.iter().filter(|r| r.index % parts == part).collect();
     let (reg_dir, log_dir) = (out.join("registered"), out.join("logs"));
@@ -263,7 +298,9 @@ pub(crate) struct BatchArgs {
     manifest: PathBuf,
     #[arg(long)]
     out: PathBuf,
-    /// `K/N`: this machine's part, K in 1..=N.
+    /// `K/N`: this machine's part, K in 1..=N. Without it, a Slurm array
+    /// task takes its part from `SLURM_ARRAY_TASK_ID` and
+    /// `SLURM_ARRAY_TASK_COUNT`; `1/1` is the whole manifest everywhere.
     #[arg(long)]
     shard: Option<String>,
     /// Scans registered at once (0: half the cores, at least 1).
@@ -296,5 +333,49 @@ impl BatchArgs {
             json,
             run(&manifest, &out, shard.as_deref(), jobs, &method, &prior, !no_progress),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::slurm_shard;
+
+    fn env<'a>(pairs: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
+        move |name| pairs.iter().find(|(k, _)| *k == name).map(|(_, v)| v.to_string())
+    }
+
+    #[test]
+    fn slurm_arrays_from_0_from_1_and_with_steps_give_the_same_shards() {
+        let shard = |pairs: &[(&str, &str)]| slurm_shard(env(pairs)).map(|r| r.unwrap());
+        assert_eq!(shard(&[]), None);
+        let zero = [("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "4")];
+        assert_eq!(shard(&zero), Some((2, 4)));
+        let one = [
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+        ];
+        assert_eq!(shard(&one), Some((2, 4)));
+        let step = [
+            ("SLURM_ARRAY_TASK_ID", "4"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+        ];
+        assert_eq!(shard(&step), Some((2, 4)));
+    }
+
+    #[test]
+    fn an_inconsistent_slurm_environment_is_an_error_that_names_it() {
+        let err = |pairs: &[(&str, &str)]| slurm_shard(env(pairs)).unwrap().unwrap_err();
+        assert!(err(&[("SLURM_ARRAY_TASK_ID", "2")]).contains("SLURM_ARRAY_TASK_COUNT"));
+        assert!(err(&[("SLURM_ARRAY_TASK_ID", "x"), ("SLURM_ARRAY_TASK_COUNT", "4")]).contains("'x'"));
+        assert!(err(&[("SLURM_ARRAY_TASK_ID", "4"), ("SLURM_ARRAY_TASK_COUNT", "4")]).contains("--shard"));
+        let gap = [
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_COUNT", "2"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+        ];
+        assert!(err(&gap).contains("not one of 2 tasks"));
     }
 }
