@@ -143,8 +143,12 @@ fn the_prior_start_is_nearer_the_scan_than_the_aligned_template() {
     let a = align(template(), &s.landmarks).unwrap();
     let prepared = prepare_scan(&s.scan, &a, &RegistrationOptions::default()).unwrap();
     let plain = start_shape(template(), None, &a, &prepared.surface, &s.landmarks).unwrap();
-    assert_eq!(plain, a.mesh.positions);
+    assert_eq!(plain.positions, a.mesh.positions);
+    assert_eq!(plain.landmark_trust, 1.0);
     let fitted = start_shape(template(), Some(prior()), &a, &prepared.surface, &s.landmarks).unwrap();
+    // The simulated landmarks are as good as the fit expects.
+    assert_eq!(fitted.landmark_trust, 1.0);
+    let (plain, fitted) = (plain.positions, fitted.positions);
     let error = |v: &[Point3<f64>]| {
         let e: Vec<f64> = (0..v.len())
             .filter(|&i| s.visible[i])
@@ -223,6 +227,7 @@ fn the_stages_by_hand_are_the_registration() {
     let a = align(t, &s.landmarks).unwrap();
     let prepared = prepare_scan(&s.scan, &a, &options).unwrap();
     let start = start_shape(t, Some(prior()), &a, &prepared.surface, &s.landmarks).unwrap();
+    let (start, landmark_trust) = (start.positions, start.landmark_trust);
     let mesh = TriMesh::new(start.clone(), a.mesh.triangles.clone());
     let schedule = &options.with_prior;
     let constraints = Constraints::new(t, &start, &s.landmarks, a.iod, &options, schedule);
@@ -232,6 +237,7 @@ fn the_stages_by_hand_are_the_registration() {
         scan_landmarks: &s.landmarks,
         inliers: &a.inliers,
         start: &start,
+        landmark_trust,
         edge: a.edge,
         constraints: &constraints,
         options: &options,

@@ -292,6 +292,13 @@ pub struct PriorFitOptions {
     pub detail_sd_iod: f64,
     /// Rounds of neighbour averaging of the normals the bumps move along.
     pub detail_normal_smoothing: usize,
+    /// The landmarks' expected median residual, as a fraction of the IOD.
+    /// Halfway through the coarse iterations, a median residual `m` above
+    /// it scales every landmark weight by `(landmark_noise_iod / m)⁴` for
+    /// the rest of the fit ([`PriorFit::landmark_trust`]): annotations
+    /// with about 1.5 mm of noise sit at 0.025-0.036 IOD there, with 4 mm at
+    /// 0.065-0.09 (facebench), and those pull the face sideways. 0: off.
+    pub landmark_noise_iod: f64,
 }
 
 impl Default for PriorFitOptions {
@@ -310,6 +317,7 @@ impl Default for PriorFitOptions {
             detail_width_iod: 0.32,
             detail_sd_iod: 0.008,
             detail_normal_smoothing: 10,
+            landmark_noise_iod: 0.04,
         }
     }
 }
@@ -326,6 +334,10 @@ pub struct PriorFit {
     pub similarity: Similarity,
     /// The instance in the scan's frame and units.
     pub positions: Vec<Point3<f64>>,
+    /// The factor on the landmark weights the residuals called for (1 for
+    /// landmarks as good as expected; see
+    /// [`PriorFitOptions::landmark_noise_iod`]).
+    pub landmark_trust: f64,
 }
 
 /// What the prior is fitted to.
@@ -474,6 +486,8 @@ pub fn fit_prior(
     const NORMAL_REFRESH: usize = 4;
     let rules = CorrespondenceRules::default();
     let mut previous: Option<Vec<correspondence::Correspondence>> = None;
+    let trust_iteration = coarse_iterations / 2;
+    let mut landmark_trust = 1.0;
     for iter in 0..options.iterations {
         let level = if iter < coarse_iterations { &coarse } else { &fine };
         let (sample, slot) = (&level.sample, &level.slot);
@@ -486,7 +500,8 @@ pub fn fit_prior(
             1.0
         };
         let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
-        let lm_weight = options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
+        let lm_weight_scheduled =
+            options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
         // The instance's displacement at the sample (B x); its normals from
         // the whole instance every few iterations only (they turn slowly,
         // and only the 60° compatibility rule reads them), in between turned
@@ -502,6 +517,17 @@ pub fn fit_prior(
             .zip(&displacement)
             .map(|(&v, d)| t.apply(&(prior.mean[v] + d)))
             .collect();
+        if iter == trust_iteration && !lm_pairs.is_empty() && options.landmark_noise_iod > 0.0 {
+            // Far enough for the shape to be the person's, not yet fitted to the last millimetre.
+            let mut residuals: Vec<f64> = lm_pairs.iter().map(|(v, ql)| (q[slot[v]] - ql).norm()).collect();
+            residuals.sort_by(f64::total_cmp);
+            let median = residuals[residuals.len() / 2];
+            let expected = options.landmark_noise_iod * iod_template * t.scale;
+            if median > expected {
+                landmark_trust = (expected / median).powi(4);
+            }
+        }
+        let lm_weight = lm_weight_scheduled * landmark_trust;
         let qn: Vec<_> = sample
             .iter()
             .map(|&v| (t.rotation * normals[v]).try_normalize(0.0).unwrap_or_default())
@@ -615,6 +641,7 @@ pub fn fit_prior(
         size_change: if with_size { x[size_col] } else { 0.0 },
         similarity: t,
         positions: inst.iter().map(|p| t.apply(p)).collect(),
+        landmark_trust,
     }
 }
 

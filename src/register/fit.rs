@@ -53,6 +53,8 @@ pub struct FitProblem<'a> {
     pub inliers: &'a [bool],
     /// The start shape: the back-of-head shell holds to it.
     pub start: &'a [Point3<f64>],
+    /// Factor on the schedule's landmark weights ([`super::start::StartShape::landmark_trust`]).
+    pub landmark_trust: f64,
     /// Mean template edge in scan units.
     pub edge: f64,
     pub constraints: &'a Constraints,
@@ -82,6 +84,7 @@ pub fn fit(
         scan_landmarks,
         inliers,
         start,
+        landmark_trust,
         edge,
         constraints,
         options,
@@ -104,7 +107,7 @@ pub fn fit(
             1.0
         };
         let lw = schedule.landmark_weight;
-        let gamma = lw[0] * (lw[1] / lw[0]).powf(s);
+        let gamma = lw[0] * (lw[1] / lw[0]).powf(s) * landmark_trust;
         let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
         let mut rules = options.rules.clone();
         rules.max_distance = Some(DistanceLimit::EdgeMultiple(limit));

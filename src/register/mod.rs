@@ -159,6 +159,10 @@ pub struct Registration {
     /// The similarity that took the template onto the scan.
     pub alignment: Similarity,
     pub landmark_inliers: Vec<bool>,
+    /// The factor the prior fit put on the landmark weights (below 1 when
+    /// the landmarks sat farther from the fitted face than annotation noise
+    /// explains; see [`crate::model::prior::PriorFitOptions::landmark_noise_iod`]).
+    pub landmark_trust: f64,
     /// The scan landmarks the registration used (given or detected).
     pub landmarks: Vec<Point3<f64>>,
     /// How the landmarks were found, when they were not given.
@@ -304,7 +308,10 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
     tick()?;
 
     let t = Instant::now();
-    let start = start::start_shape(template, prior, &aligned, &prepared.surface, scan_landmarks)?;
+    let start::StartShape {
+        positions: start,
+        landmark_trust,
+    } = start::start_shape(template, prior, &aligned, &prepared.surface, scan_landmarks)?;
     timings.prior = t.elapsed().as_secs_f64();
     tick()?;
 
@@ -320,6 +327,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
         scan_landmarks,
         inliers: &aligned.inliers,
         start: &start,
+        landmark_trust,
         edge: aligned.edge,
         constraints: &constraints,
         options: &options,
@@ -351,6 +359,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
         distances: measured.distances,
         alignment: aligned.transform,
         landmark_inliers: aligned.inliers,
+        landmark_trust,
         landmarks,
         detection,
         scan_vertices_removed: prepared.vertices_removed,

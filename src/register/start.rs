@@ -10,6 +10,17 @@ use crate::rigid::Similarity;
 use crate::spatial::SurfaceIndex;
 use nalgebra::Point3;
 
+/// Where the non-rigid fit starts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StartShape {
+    /// Template topology, scan frame.
+    pub positions: Vec<Point3<f64>>,
+    /// The factor on the landmark weights that the prior fit found the
+    /// landmarks worth ([`crate::model::prior::PriorFit::landmark_trust`];
+    /// 1 without a prior). The non-rigid fit applies it too.
+    pub landmark_trust: f64,
+}
+
 /// The start shape in the scan's frame: `aligned`'s vertices without a
 /// prior; with one (on the template's topology), its instance fitted to
 /// `scan` and `scan_landmarks` from the alignment.
@@ -19,9 +30,12 @@ pub fn start_shape(
     aligned: &Aligned,
     scan: &SurfaceIndex,
     scan_landmarks: &[Point3<f64>],
-) -> Result<Vec<Point3<f64>>, RegisterError> {
+) -> Result<StartShape, RegisterError> {
     let Some(prior) = prior else {
-        return Ok(aligned.mesh.positions.clone());
+        return Ok(StartShape {
+            positions: aligned.mesh.positions.clone(),
+            landmark_trust: 1.0,
+        });
     };
     check_topology(prior, template)?;
     // The prior may live in another frame and unit than the template (a
@@ -43,7 +57,10 @@ pub fn start_shape(
         &prior_to_scan,
         &PriorFitOptions::default(),
     );
-    Ok(fit.positions)
+    Ok(StartShape {
+        positions: fit.positions,
+        landmark_trust: fit.landmark_trust,
+    })
 }
 
 /// A prior must have the template's vertex count (and so its topology).

@@ -114,6 +114,8 @@ pub(crate) fn register(
         scan_triangles_resampled: usize,
         scan_triangles_reoriented: usize,
         landmark_inliers: usize,
+        /// Below 1: the landmarks were weighted down as noisier than annotations usually are.
+        landmark_trust: f64,
         landmarks_given: usize,
         corresponded_vertices: usize,
         template_vertices: usize,
@@ -132,6 +134,7 @@ pub(crate) fn register(
         scan_triangles_resampled: r.scan_triangles_resampled,
         scan_triangles_reoriented: r.scan_triangles_reoriented,
         landmark_inliers: r.landmark_inliers.iter().filter(|x| **x).count(),
+        landmark_trust: r.landmark_trust,
         landmarks_given: r.landmarks.iter().filter(|p| p.iter().all(|x| x.is_finite())).count(),
         corresponded_vertices: r.metrics.corresponded,
         template_vertices: r.mesh.vertex_count(),
