@@ -160,7 +160,7 @@ pub fn fit(
             constraints.add_boundary_targets(template, &v, limit * edge, &mut targets);
             if let Some(reverse) = scan_to_template.as_mut() {
                 let t = Instant::now();
-                reverse.add_targets(&current, &normals, limit * edge, rules.robust, &mut targets);
+                reverse.add_targets(&current, &normals, &rules, limit * edge, &mut targets);
                 timings.correspondences += t.elapsed().as_secs_f64();
             }
             // One factorisation per stage, with the weights of its first
@@ -321,14 +321,14 @@ impl ScanToTemplate {
     /// Adds the pulls on `current` (vertex normals `normals`) of the points
     /// within `limit` whose closest point is inside the template (not on a
     /// boundary: scan beyond the template's neck or in its eye holes has
-    /// nothing to pull) and faces the same way (within the correspondence
-    /// rules' default 60°).
+    /// nothing to pull) and faces the same way (within the rules' normal
+    /// angle), weighted by the rules' robust weight.
     fn add_targets(
         &mut self,
         current: &TriMesh,
         normals: &[Vector3<f64>],
+        rules: &correspondence::CorrespondenceRules,
         limit: f64,
-        robust: Option<RobustWeight>,
         targets: &mut Targets,
     ) {
         let Ok(index) = SurfaceIndex::new(current) else {
@@ -342,7 +342,7 @@ impl ScanToTemplate {
                 .map(|(q, &hint)| index.closest_point_hinted(q, limit, hint))
                 .collect()
         });
-        let cos_limit = 60f64.to_radians().cos();
+        let cos_limit = rules.max_normal_angle_deg.map_or(-1.0, |a| a.to_radians().cos());
         for (k, hit) in hits.iter().enumerate() {
             let Some(hit) = hit else { continue };
             self.hints[k] = hit.triangle;
@@ -356,7 +356,7 @@ impl ScanToTemplate {
                 continue;
             }
             let residual = self.points[k] - hit.point;
-            let w = self.weight * robust.map_or(1.0, |r| r.weight(hit.distance));
+            let w = self.weight * rules.robust.map_or(1.0, |r| r.weight(hit.distance));
             for (j, &vertex) in triangle.iter().enumerate() {
                 let vertex = vertex as usize;
                 targets.add(vertex, w * hit.barycentric[j], &(current.positions[vertex] + residual));
