@@ -23,6 +23,34 @@ pub(crate) struct SynthArgs {
     /// hand, glasses, eye-sphere, hair (repeatable).
     #[arg(long)]
     occluder: Vec<String>,
+    #[command(flatten)]
+    defects: SynthDefects,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+impl SynthArgs {
+    pub(crate) fn run(self, json: bool) -> Result<()> {
+        let SynthArgs {
+            model,
+            out,
+            expression,
+            views,
+            unit,
+            occluder,
+            defects,
+            seed,
+        } = self;
+        emit(
+            json,
+            synth(&model, &out, &expression, views, &unit, &occluder, defects, seed),
+        )
+    }
+}
+
+/// The simulated scan's defects (`morphface synth` flags).
+#[derive(clap::Args)]
+struct SynthDefects {
     #[arg(long, default_value_t = 0.0)]
     outliers: f64,
     #[arg(long, default_value_t = 2.0)]
@@ -37,58 +65,6 @@ pub(crate) struct SynthArgs {
     resolution_mm: f64,
     /// Depth noise along the view ray, standard deviation (mm).
     #[arg(long, default_value_t = 0.15)]
-    noise_mm: f64,
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-}
-
-impl SynthArgs {
-    pub(crate) fn run(self, json: bool) -> Result<()> {
-        let SynthArgs {
-            model,
-            out,
-            expression,
-            views,
-            unit,
-            occluder,
-            outliers,
-            landmark_noise_mm,
-            crop_mm,
-            detail_mm,
-            resolution_mm,
-            noise_mm,
-            seed,
-        } = self;
-        emit(
-            json,
-            synth(
-                &model,
-                &out,
-                &expression,
-                views,
-                &unit,
-                &occluder,
-                SynthDefects {
-                    outliers,
-                    landmark_noise_mm,
-                    crop_mm,
-                    detail_mm,
-                    resolution_mm,
-                    noise_mm,
-                },
-                seed,
-            ),
-        )
-    }
-}
-
-/// The simulated scan's defects (see `morphface synth --help`).
-struct SynthDefects {
-    outliers: f64,
-    landmark_noise_mm: f64,
-    crop_mm: Option<f64>,
-    detail_mm: f64,
-    resolution_mm: f64,
     noise_mm: f64,
 }
 
