@@ -239,17 +239,29 @@ impl ShapePrior {
 
     /// `mean + Σ identity_k a_k + Σ expression_j b_j`.
     pub fn instance(&self, identity: &[f64], expression: &[f64]) -> Vec<Point3<f64>> {
+        use rayon::prelude::*;
         let mut p: Vec<f64> = self.mean.iter().flat_map(|q| [q.x, q.y, q.z]).collect();
-        for (mode, &a) in self
+        let active: Vec<(&Vec<f32>, f64)> = self
             .identity
             .iter()
             .zip(identity)
             .chain(self.expressions.iter().zip(expression))
-        {
-            if a != 0.0 {
-                p.iter_mut().zip(mode).for_each(|(x, &m)| *x += a * m as f64);
-            }
-        }
+            .filter(|(_, a)| **a != 0.0)
+            .map(|(m, &a)| (m, a))
+            .collect();
+        // Memory-bound (every mode is read once): chunks of coordinates on
+        // the pool's threads, each summing the modes in order.
+        const CHUNK: usize = 4096;
+        crate::parallel::install(|| {
+            p.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+                let range = c * CHUNK..c * CHUNK + out.len();
+                for (mode, a) in &active {
+                    out.iter_mut()
+                        .zip(&mode[range.clone()])
+                        .for_each(|(x, &m)| *x += a * m as f64);
+                }
+            })
+        });
         p.chunks_exact(3).map(|c| Point3::new(c[0], c[1], c[2])).collect()
     }
 }
@@ -464,8 +476,8 @@ pub fn fit_prior(
     };
     // Early iterations, far from the answer, on a sparser sample.
     let coarse_iterations = options.coarse_iterations.min(options.iterations);
-    let coarse = level(options.stride * 3);
-    let fine = level(options.stride);
+    let (coarse, fine) =
+        crate::parallel::install(|| rayon::join(|| level(options.stride * 3), || level(options.stride)));
     // The instance of the unknowns `x` in the prior's frame.
     let instance = |x: &DVector<f64>| -> Vec<Point3<f64>> {
         let mut inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..kid + kex]);
@@ -506,8 +518,7 @@ pub fn fit_prior(
         // the whole instance every few iterations only (they turn slowly,
         // and only the 60° compatibility rule reads them), in between turned
         // with the similarity.
-        let displacement: Vec<nalgebra::Vector3<f64>> =
-            (0..sample.len()).map(|row| displacement_at(level, row, &x)).collect();
+        let displacement = level.displacement(&x);
         if iter % NORMAL_REFRESH == 0 || iter == coarse_iterations {
             mesh.positions = instance(&x);
             normals = vertex_normals(&mesh, NormalWeighting::Angle);
@@ -577,13 +588,13 @@ pub fn fit_prior(
         let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| {
             gram[(i, j)] + POINT_WEIGHT * level.btb[(i, j)] + lm_weight * level.lm_gram[(i, j)]
         });
-        let mut rhs = DVector::<f64>::zeros(k);
-        for (row, g) in w_res.iter().enumerate() {
-            let (bx, by, bz) = level.block(row, k);
-            for (((o, x), y), z) in rhs.iter_mut().zip(bx).zip(by).zip(bz) {
-                *o += x * g.x + y * g.y + z * g.z;
-            }
-        }
+        // Bᵀ w as one product.
+        let w_flat: Vec<f64> = w_res.iter().flat_map(|g| [g.x, g.y, g.z]).collect();
+        let bt_w = crate::linalg::gram_product(
+            level.modes(k),
+            faer::MatRef::from_column_major_slice(&w_flat, w_flat.len(), 1),
+        );
+        let rhs = DVector::<f64>::from_fn(k, |j, _| bt_w[(j, 0)]);
         for j in 0..k {
             let prior_sd = if j < kid {
                 1.0
@@ -606,7 +617,8 @@ pub fn fit_prior(
         }
         // Similarity update from the accepted pairs and the landmarks, with
         // the new instance at the sample vertices only (mean + B x).
-        let at_sample = |row: usize| prior.mean[sample[row]] + displacement_at(level, row, &x);
+        let moved = level.displacement(&x);
+        let at_sample = |row: usize| prior.mean[sample[row]] + moved[row];
         let mut src = Vec::new();
         let mut dst = Vec::new();
         let mut ww = Vec::new();
@@ -663,13 +675,20 @@ impl Level {
         let (by, bz) = rest.split_at(k);
         (bx, by, bz)
     }
-}
 
-/// `B x` at sample vertex `row` of `level`: the fitted displacement from the mean there.
-fn displacement_at(level: &Level, row: usize, x: &DVector<f64>) -> nalgebra::Vector3<f64> {
-    let (bx, by, bz) = level.block(row, x.len());
-    let dot = |b: &[f64]| b.iter().zip(x.iter()).map(|(b, x)| b * x).sum::<f64>();
-    nalgebra::Vector3::new(dot(bx), dot(by), dot(bz))
+    /// B as a `3|S| × k` matrix (row-major).
+    fn modes(&self, k: usize) -> faer::MatRef<'_, f64> {
+        faer::MatRef::from_row_major_slice(&self.rows, self.rows.len() / k.max(1), k)
+    }
+
+    /// `B x`: the displacement from the mean at each sample vertex (one product).
+    fn displacement(&self, x: &DVector<f64>) -> Vec<nalgebra::Vector3<f64>> {
+        let k = x.len();
+        let bx = crate::linalg::product(self.modes(k), faer::MatRef::from_column_major_slice(x.as_slice(), k, 1));
+        (0..self.sample.len())
+            .map(|r| nalgebra::Vector3::new(bx[(3 * r, 0)], bx[(3 * r + 1, 0)], bx[(3 * r + 2, 0)]))
+            .collect()
+    }
 }
 
 /// Smooth normal displacements of the prior's mean face: `value(v, j)` is
@@ -748,11 +767,14 @@ impl DetailBasis {
         if self.count == 0 {
             return;
         }
-        for (v, p) in points.iter_mut().enumerate() {
-            let row = &self.values[v * self.count..(v + 1) * self.count];
-            let a: f64 = row.iter().zip(d).map(|(phi, x)| phi * x).sum();
-            *p += self.normals[v] * a;
-        }
+        use rayon::prelude::*;
+        crate::parallel::install(|| {
+            points.par_iter_mut().enumerate().for_each(|(v, p)| {
+                let row = &self.values[v * self.count..(v + 1) * self.count];
+                let a: f64 = row.iter().zip(d).map(|(phi, x)| phi * x).sum();
+                *p += self.normals[v] * a;
+            })
+        });
     }
 }
 
@@ -776,13 +798,32 @@ fn box_constrained_solve(n: &DMatrix<f64>, g: &DVector<f64>, bounded: &[bool]) -
     // solve for [N_fb | g_f]: x_f = N_ff⁻¹ (g_f − N_fb x_b), so the reduced
     // problem in x_b has the matrix N_bb − N_bf N_ff⁻¹ N_fb and the vector
     // g_b − N_bf N_ff⁻¹ g_f.
-    let llt = faer::Mat::<f64>::from_fn(free.len(), free.len(), |r, c| n[(free[r], free[c])])
-        .llt(faer::Side::Lower)
-        .ok()?;
+    // Sequential: at this size (about 200 unknowns) threads cost more than they save.
+    let mut factor = faer::Mat::<f64>::from_fn(free.len(), free.len(), |r, c| n[(free[r], free[c])]);
+    let par = faer::Par::Seq;
+    let mut scratch = dyn_stack::MemBuffer::new(faer::linalg::cholesky::llt::factor::cholesky_in_place_scratch::<f64>(
+        free.len(),
+        par,
+        Default::default(),
+    ));
+    faer::linalg::cholesky::llt::factor::cholesky_in_place(
+        factor.as_mut(),
+        Default::default(),
+        par,
+        dyn_stack::MemStack::new(&mut scratch),
+        Default::default(),
+    )
+    .ok()?;
     let mut solved = faer::Mat::<f64>::from_fn(free.len(), boxed.len() + 1, |r, c| {
         if c < boxed.len() { n_fb[(r, c)] } else { g[free[r]] }
     });
-    faer::linalg::solvers::Solve::solve_in_place(&llt, solved.as_mut());
+    faer::linalg::cholesky::llt::solve::solve_in_place_with_conj(
+        factor.as_ref(),
+        faer::Conj::No,
+        solved.as_mut(),
+        par,
+        dyn_stack::MemStack::new(&mut []),
+    );
     let ff_fb = DMatrix::<f64>::from_fn(free.len(), boxed.len(), |r, c| solved[(r, c)]);
     let ff_g = DVector::<f64>::from_fn(free.len(), |r, _| solved[(r, boxed.len())]);
     let schur = pick(&boxed, &boxed) - n_fb.transpose() * &ff_fb;
