@@ -9,6 +9,7 @@
 use super::geometry::triangle_cross;
 use super::topology::{Edges, corner_fans};
 use super::{MeshError, TriMesh};
+use rayon::slice::ParallelSliceMut;
 use serde::Serialize;
 use std::collections::HashMap;
 
@@ -149,7 +150,8 @@ pub fn repair(mesh: &mut TriMesh, options: &RepairOptions) -> Result<RepairRepor
                 (key, i as u32)
             })
             .collect();
-        keyed.sort_unstable();
+        // Equal keys are whole duplicates and differ in their index, so the unstable sort is deterministic.
+        crate::parallel::install(|| keyed.par_sort_unstable());
         let mut keep = vec![true; before];
         for pair in keyed.windows(2) {
             if pair[0].0 == pair[1].0 {
@@ -165,10 +167,10 @@ pub fn repair(mesh: &mut TriMesh, options: &RepairOptions) -> Result<RepairRepor
     }
     if options.split_non_manifold {
         let before = mesh.vertex_count();
-        let (edges, detached) = detach_non_manifold_edges(mesh);
+        let (edges, detached, unchanged) = detach_non_manifold_edges(mesh);
         report.non_manifold_edges = edges;
         report.triangles_detached = detached;
-        report.non_manifold_vertices_split = split_fans(mesh);
+        report.non_manifold_vertices_split = split_fans(mesh, unchanged);
         report.vertices_added = mesh.vertex_count() - before;
     }
     if options.remove_unreferenced {
@@ -256,13 +258,15 @@ fn compose(map: &mut [u32], step: &[u32]) {
 /// Gives every triangle that makes an edge non-manifold its own copies of
 /// the edge's two vertices. Of the triangles on an edge, the first keeps it,
 /// and the first later one running the edge in the opposite direction keeps
-/// it too. Returns (edges fixed, triangles detached).
-fn detach_non_manifold_edges(mesh: &mut TriMesh) -> (usize, usize) {
+/// it too. Returns (edges fixed, triangles detached, and the edges of the
+/// result when that is the mesh as it came: most scans need no detaching, and
+/// the fans reuse them).
+fn detach_non_manifold_edges(mesh: &mut TriMesh) -> (usize, usize, Option<Edges>) {
     let mut edges_fixed = 0;
     let mut detached = 0;
     // A detached triangle's fresh copies can only make its edges unique, so
     // one pass suffices; the loop is a guard against any ordering subtlety.
-    for _ in 0..4 {
+    for pass in 0..4 {
         let edges = Edges::new(mesh);
         let mut detach: Vec<(usize, usize)> = Vec::new(); // (triangle, corner) pairs
         let mut bad_edges = 0;
@@ -297,7 +301,7 @@ fn detach_non_manifold_edges(mesh: &mut TriMesh) -> (usize, usize) {
             }
         }
         if detach.is_empty() {
-            break;
+            return (edges_fixed, detached, (pass == 0).then_some(edges));
         }
         edges_fixed += bad_edges;
         detach.sort_unstable();
@@ -310,14 +314,14 @@ fn detach_non_manifold_edges(mesh: &mut TriMesh) -> (usize, usize) {
             mesh.triangles[t][k] = mesh.duplicate_vertex(v);
         }
     }
-    (edges_fixed, detached)
+    (edges_fixed, detached, None)
 }
 
 /// Splits every vertex whose corners form several fans: the fan of its
 /// first corner keeps the vertex, every other fan gets a copy. Returns the
-/// number of vertices split.
-fn split_fans(mesh: &mut TriMesh) -> usize {
-    let edges = Edges::new(mesh);
+/// number of vertices split. `edges`: the mesh's, when known.
+fn split_fans(mesh: &mut TriMesh, edges: Option<Edges>) -> usize {
+    let edges = edges.unwrap_or_else(|| Edges::new(mesh));
     let (rep, fans) = corner_fans(mesh, &edges);
     let split = fans.iter().filter(|&&f| f > 1).count();
     if split == 0 {

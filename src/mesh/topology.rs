@@ -374,33 +374,62 @@ pub fn connected_components(mesh: &TriMesh) -> Components {
 /// Groups the corners around every vertex into fans: two corners of vertex
 /// `v` are in one fan when their triangles share an edge at `v` used by
 /// exactly those two triangles. Returns, for every corner `3 t + k`, a fan
-/// representative, plus the number of fans at every vertex.
+/// representative (the fan's smallest corner), plus the number of fans at
+/// every vertex.
 pub(crate) fn corner_fans(mesh: &TriMesh, edges: &Edges) -> (Vec<u32>, Vec<u32>) {
-    let mut uf = UnionFind::new(mesh.triangles.len() * 3);
+    // Vertex by vertex: a vertex has a handful of corners, so a union-find
+    // over them stays in cache, where one over all corners of a million-vertex
+    // scan jumps across memory at every step.
+    let n = mesh.vertex_count();
+    let corners = Csr::from_pairs(
+        n,
+        mesh.triangles
+            .iter()
+            .enumerate()
+            .flat_map(|(t, tri)| (0..3).map(move |k| (tri[k], (3 * t + k) as u32))),
+    );
+    // The corner of triangle t at v (its first, should v appear twice).
     let corner_of = |t: u32, v: u32| -> u32 {
         let tri = mesh.triangles[t as usize];
         let k = tri.iter().position(|&w| w == v).expect("vertex of its triangle");
         t * 3 + k as u32
     };
-    for e in 0..edges.len() {
-        if let [f, g] = *edges.edge_triangles.row(e) {
-            for v in edges.edges[e] {
-                uf.union(corner_of(f, v), corner_of(g, v));
+    let mut rep = vec![0u32; mesh.triangles.len() * 3];
+    let mut fan_count = vec![0u32; n];
+    let mut parent: Vec<usize> = Vec::new();
+    for v in 0..n {
+        let cs = corners.row(v);
+        parent.clear();
+        parent.extend(0..cs.len());
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let slot = |c: u32| cs.binary_search(&c).expect("corner of the vertex");
+        for &c in cs {
+            let (t, k) = (c / 3, (c % 3) as usize);
+            let here = slot(corner_of(t, v as u32));
+            // The two edges of t at v: from corner k, and into it.
+            for e in [
+                edges.triangle_edges[t as usize][k],
+                edges.triangle_edges[t as usize][(k + 2) % 3],
+            ] {
+                if let [f, g] = *edges.edge_triangles.row(e as usize) {
+                    let other = if f == t { g } else { f };
+                    let there = slot(corner_of(other, v as u32));
+                    let (a, b) = (root(&mut parent, here), root(&mut parent, there));
+                    // The smaller slot (the smaller corner) is the root.
+                    parent[a.max(b)] = a.min(b);
+                }
             }
         }
-    }
-    let mut fan_count = vec![0u32; mesh.vertex_count()];
-    let mut seen_root = vec![false; mesh.triangles.len() * 3];
-    let mut rep = vec![0u32; mesh.triangles.len() * 3];
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        for (k, &v) in tri.iter().enumerate() {
-            let c = (t * 3 + k) as u32;
-            let r = uf.find(c);
-            rep[c as usize] = r;
-            if !seen_root[r as usize] {
-                seen_root[r as usize] = true;
-                fan_count[v as usize] += 1;
-            }
+        for (i, &c) in cs.iter().enumerate() {
+            let r = root(&mut parent, i);
+            rep[c as usize] = cs[r];
+            fan_count[v] += u32::from(r == i);
         }
     }
     (rep, fan_count)
