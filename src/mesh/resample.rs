@@ -76,7 +76,7 @@ pub fn resample_to_edge(mesh: &TriMesh, target_edge: f64) -> Option<TriMesh> {
     // what a view missed) keep their exact outline: the correspondence rules
     // reject targets on the scan's boundary (on the facebench dev suite, at
     // 0.6 template edges: 0.954 mm with the locks, 0.963 without).
-    let lock = super::topology::Edges::new(mesh).boundary_vertex_flags(mesh.positions.len());
+    let lock = super::topology::boundary_vertex_flags(mesh);
     // The triangle count decides; an error bound of the whole extent never binds.
     let kept = meshopt::simplify_sloppy_with_locks(indices, &adapter, &lock, wanted * 3, 1.0, None);
     if kept.is_empty() {

@@ -160,6 +160,60 @@ impl Edges {
     }
 }
 
+/// Per vertex: whether it ends a boundary edge (an edge of one triangle).
+/// The same as [`Edges::boundary_vertex_flags`] without building the edges,
+/// at a fraction of the cost on a scan of millions of triangles: each
+/// edge's far vertex grouped under its near one (a counting sort), each
+/// small group sorted, the values seen once marked.
+pub fn boundary_vertex_flags(mesh: &TriMesh) -> Vec<bool> {
+    let n = mesh.positions.len().max(
+        mesh.triangles
+            .iter()
+            .flatten()
+            .map(|&v| v as usize + 1)
+            .max()
+            .unwrap_or(0),
+    );
+    let mut start = vec![0usize; n + 1];
+    for tri in &mesh.triangles {
+        for k in 0..3 {
+            start[tri[k].min(tri[(k + 1) % 3]) as usize + 1] += 1;
+        }
+    }
+    for v in 0..n {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start[..n].to_vec();
+    let mut far = vec![0u32; mesh.triangles.len() * 3];
+    for tri in &mesh.triangles {
+        for k in 0..3 {
+            let (a, b) = (tri[k], tri[(k + 1) % 3]);
+            let slot = &mut fill[a.min(b) as usize];
+            far[*slot] = a.max(b);
+            *slot += 1;
+        }
+    }
+    let mut flags = vec![false; n];
+    for v in 0..n {
+        let group = &mut far[start[v]..start[v + 1]];
+        group.sort_unstable();
+        let mut i = 0;
+        while i < group.len() {
+            let mut j = i + 1;
+            while j < group.len() && group[j] == group[i] {
+                j += 1;
+            }
+            if j - i == 1 {
+                flags[v] = true;
+                flags[group[i] as usize] = true;
+            }
+            i = j;
+        }
+    }
+    flags.truncate(mesh.positions.len());
+    flags
+}
+
 /// Sorted neighbour lists of every vertex (vertices sharing an edge), without
 /// the vertex itself. Unreferenced vertices get an empty row.
 pub fn vertex_neighbors(mesh: &TriMesh) -> Csr {
@@ -628,6 +682,78 @@ mod tests {
         assert_eq!(c.vertex_component[0], 0);
         assert_eq!(c.vertex_component[offset as usize], 1);
         assert_eq!(unreferenced_vertices(&m).len(), 3);
+    }
+
+    /// A grid with scattered triangles removed (bow-ties where two removed
+    /// triangles touch at a corner), one fin and one bow-tie glued on.
+    fn holed_grid() -> TriMesh {
+        let mut m = grid(8, |x, y| 0.1 * x * y);
+        let mut t = 0;
+        m.triangles.retain(|_| {
+            t += 1;
+            t % 5 != 0 && t % 11 != 3
+        });
+        let n = m.vertex_count() as u32;
+        m.positions.extend([
+            nalgebra::Point3::new(0.5, 0.5, 1.0),
+            nalgebra::Point3::new(9.0, 9.0, 0.0),
+        ]);
+        let [a, b, _] = m.triangles[20];
+        m.triangles.push([a, b, n]);
+        m.triangles.push([a, n + 1, b + 7]);
+        m
+    }
+
+    #[test]
+    fn boundary_flags_without_edges_match_the_edges() {
+        for m in [grid(5, |_, _| 0.0), octahedron(), holed_grid()] {
+            assert_eq!(
+                boundary_vertex_flags(&m),
+                Edges::new(&m).boundary_vertex_flags(m.vertex_count())
+            );
+        }
+        assert!(boundary_vertex_flags(&holed_grid()).iter().filter(|&&b| b).count() > 32);
+    }
+
+    #[test]
+    fn fans_match_a_union_find_over_all_corners() {
+        // The reference: corners of triangles that share a two-triangle edge
+        // joined at both of its vertices, over the whole mesh at once.
+        let m = holed_grid();
+        let e = Edges::new(&m);
+        let mut uf = UnionFind::new(m.triangle_count() * 3);
+        let corner = |t: u32, v: u32| t * 3 + m.triangles[t as usize].iter().position(|&w| w == v).unwrap() as u32;
+        for i in 0..e.len() {
+            if let [f, g] = *e.edge_triangles.row(i) {
+                for v in e.edges[i] {
+                    uf.union(corner(f, v), corner(g, v));
+                }
+            }
+        }
+        let (rep, fans) = corner_fans(&m, &e);
+        let mut roots = vec![std::collections::HashSet::new(); m.vertex_count()];
+        for (t, tri) in m.triangles.iter().enumerate() {
+            for (k, &v) in tri.iter().enumerate() {
+                roots[v as usize].insert(uf.find((3 * t + k) as u32));
+            }
+        }
+        for v in 0..m.vertex_count() {
+            assert_eq!(fans[v] as usize, roots[v].len(), "vertex {v}");
+        }
+        // Same fan in the reference exactly when the same representative.
+        for a in 0..rep.len() {
+            for b in 0..rep.len() {
+                let (ta, tb) = (a / 3, b / 3);
+                if m.triangles[ta][a % 3] == m.triangles[tb][b % 3] {
+                    assert_eq!(
+                        rep[a] == rep[b],
+                        uf.find(a as u32) == uf.find(b as u32),
+                        "corners {a}, {b}"
+                    );
+                }
+            }
+        }
+        assert!(fans.iter().any(|&f| f > 1), "the mesh has split vertices to find");
     }
 
     #[test]
