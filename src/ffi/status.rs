@@ -48,9 +48,12 @@ pub const MF_ERROR_NOT_CONVERGED: mf_status = 11;
 /// valid, the call had no effect; please report it with the message.
 pub const MF_ERROR_INTERNAL: mf_status = 99;
 
-/// An error on its way out through the ABI.
+/// An error as the C ABI reports it: a status and a message. Every error
+/// of the library converts into one (`From`), which is how the entry points
+/// choose their status, and how other bindings (the Python package) mirror
+/// the same statuses.
 #[derive(Debug)]
-pub(crate) struct FfiError {
+pub struct FfiError {
     pub status: mf_status,
     pub message: String,
 }
