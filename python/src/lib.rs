@@ -157,11 +157,14 @@ fn indices(obj: &Bound<'_, PyAny>, what: &str, columns: usize, bound: usize) -> 
             )));
         }
     }
-    let as64 = a.call_method1("astype", (np.getattr("int64")?,))?;
+    let kwargs = pyo3::types::PyDict::new(py);
+    kwargs.set_item("copy", false)?;
+    let as64 = a.call_method("astype", (np.getattr("int64")?,), Some(&kwargs))?;
     let values = as64.cast::<numpy::PyArrayDyn<i64>>()?.readonly();
     let flat = values
         .as_slice()
         .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))?;
+    // In range: checked above.
     Ok(flat.iter().map(|&v| v as u32).collect())
 }
 

@@ -114,6 +114,20 @@ def test_register_equals_the_c_abi(james_registered):
     assert np.array_equal(out, james_registered.mesh.vertices), "the same mesh to the bit"
 
 
+def test_the_ict_mesh_as_a_template_gets_the_built_in_prior(james, james_registered):
+    # prior="auto": a template with the ICT topology gets the ICT prior, so
+    # the built-in mesh passed as a template gives the same registration.
+    ict = morphface.Template.ict()
+    again = morphface.Template(morphface.Mesh(ict.mesh.vertices, ict.mesh.triangles), ict.landmarks)
+    assert np.array_equal(again.landmarks, ict.landmarks)
+    r = morphface.register(james, landmarks_of(JAMES_LANDMARKS), template=again)
+    assert r.used_prior and np.array_equal(r.mesh.vertices, james_registered.mesh.vertices)
+    plain = morphface.register(james, landmarks_of(JAMES_LANDMARKS), template=again, prior="none")
+    assert not plain.used_prior
+    with pytest.raises(ValueError, match="landmarks"):
+        morphface.Template(ict.mesh, np.array([0, 1, 10**6]))
+
+
 def test_landmarks_equal_the_command_line(tmp_path):
     scan = SCANS / "nricp" / "faceTarget.ply"
     out = tmp_path / "l.txt"
