@@ -217,12 +217,11 @@ fn repair_align_and_denoise() {
     assert!((0.08..0.12).contains(&scale), "mm to cm with a person's size: {scale}");
     assert!(r["inlier_rms"].as_f64().unwrap() < 1.0);
     assert!(dir.path().join("james.landmarks.txt").exists());
-    // Denoising: a noisy simulated scan comes back smooth and close to the truth.
+    // Denoising: a noisy simulated scan (from the built-in model: no
+    // --model) comes back smooth and close to the truth.
     let case = dir.path().join("noisy");
     let out = morphface(&[
         "synth",
-        "--model",
-        common::ict_npz().to_str().unwrap(),
         "--out",
         case.to_str().unwrap(),
         "--noise-mm",

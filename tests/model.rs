@@ -708,3 +708,32 @@ fn procrustes_alignment_undoes_poses() {
         "leading identity subspace after alignment: {cos:?}"
     );
 }
+
+/// The built-in model (the template and the prior's 16-bit modes, no
+/// download) against the full archive: the same topology, landmarks and
+/// expression names, and the same faces to a few hundredths of a millimetre.
+#[test]
+fn built_in_model_makes_the_full_models_faces() {
+    let full = ict();
+    let built_in = IctModel::built_in().unwrap();
+    assert_eq!(built_in.neutral.triangles, full.neutral.triangles);
+    assert_eq!(built_in.landmarks, full.landmarks);
+    assert_eq!(built_in.expression_names, full.expression_names);
+    assert_eq!(
+        (built_in.identity.len(), built_in.expressions.len()),
+        (full.identity.len(), full.expressions.len())
+    );
+    let mut worst: f64 = 0.0;
+    for seed in 0..5 {
+        let identity = morphface::synth::seeded_identity(seed, full.identity.len());
+        for e in [Expression::Neutral, Expression::Happy, Expression::Surprise] {
+            let w = full.expression_weights(e, 1.0);
+            assert_eq!(w, built_in.expression_weights(e, 1.0));
+            let (a, b) = (full.face(&identity, &w), built_in.face(&identity, &w));
+            worst = a.iter().zip(&b).map(|(p, q)| (p - q).norm()).fold(worst, f64::max);
+        }
+    }
+    // Centimetres: at most 0.05 mm apart on any vertex.
+    assert!(worst < 0.005, "largest difference {worst} cm");
+    assert!(worst > 0.0, "16-bit modes: not bit-identical");
+}

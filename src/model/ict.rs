@@ -141,6 +141,36 @@ impl IctModel {
         })
     }
 
+    /// The model as it ships with the library: the built-in template (the
+    /// ICT neutral face and its landmarks), and the modes of the built-in
+    /// prior (all 100 identity modes and the 53 expression shapes, 16-bit;
+    /// see `data/template/README.md`) with the shapes' names. It makes the
+    /// full `ict_face_only.npz`'s faces to within 0.05 mm (`tests/model.rs`),
+    /// so the simulator and the model workflow need no download.
+    pub fn built_in() -> Result<IctModel, IoError> {
+        const NAMES: &str = include_str!("../../data/template/ict_expression_names.txt");
+        let template = crate::register::Template::default_ict().map_err(|e| match e {
+            crate::register::TemplateError::Io(e) => e,
+            other => IoError::malformed("PLY", "built-in template", other.to_string()),
+        })?;
+        let prior = super::prior::ShapePrior::default_ict()?;
+        let expression_names: Vec<String> = NAMES.lines().map(str::to_string).collect();
+        if expression_names.len() != prior.expressions.len() || prior.mean.len() != template.mesh.vertex_count() {
+            return Err(IoError::malformed(
+                "NPZ",
+                "built-in prior",
+                "its expressions, names and template disagree",
+            ));
+        }
+        Ok(IctModel {
+            neutral: template.mesh,
+            landmarks: template.landmarks,
+            identity: prior.identity,
+            expressions: prior.expressions,
+            expression_names,
+        })
+    }
+
     /// Blendshape weights (one per expression shape) of a prototypic expression times `intensity`.
     pub fn expression_weights(&self, e: Expression, intensity: f64) -> Vec<f64> {
         let mut w = vec![0.0; self.expressions.len()];
@@ -179,5 +209,28 @@ impl IctModel {
     /// of landmarks 36-41 and 42-47 (centimetres for the model's own faces).
     pub fn inter_ocular_distance(&self, face: &[Point3<f64>]) -> f64 {
         crate::face::inter_ocular_distance(&self.landmarks.iter().map(|&v| face[v as usize]).collect::<Vec<_>>())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_in_model_has_every_mode_and_the_expressions_names() {
+        let m = IctModel::built_in().unwrap();
+        assert_eq!((m.identity.len(), m.expressions.len()), (100, 53));
+        assert_eq!(m.landmarks.len(), 68);
+        // Every prototypic expression finds its blendshapes by name.
+        for e in Expression::ALL.into_iter().filter(|&e| e != Expression::Neutral) {
+            assert!(m.expression_weights(e, 1.0).iter().any(|&w| w > 0.0), "{e:?}");
+        }
+        let happy = m.face(&[0.0; 100], &m.expression_weights(Expression::Happy, 1.0));
+        assert!(
+            happy
+                .iter()
+                .zip(&m.neutral.positions)
+                .any(|(p, q)| (p - q).norm() > 0.1)
+        );
     }
 }

@@ -8,9 +8,11 @@ use std::path::{Path, PathBuf};
 /// `morphface synth`.
 #[derive(clap::Args)]
 pub(crate) struct SynthArgs {
-    /// The ICT model archive (ict_face_only.npz).
+    /// The ICT model archive (ict_face_only.npz); without it, the built-in
+    /// model (the template with the prior's 100 identity modes and 53
+    /// expression shapes, the same faces to 0.5 µm per mode).
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
     #[arg(long)]
     out: PathBuf,
     #[arg(long, default_value = "neutral")]
@@ -43,8 +45,26 @@ impl SynthArgs {
         } = self;
         emit(
             json,
-            synth(&model, &out, &expression, views, &unit, &occluder, defects, seed),
+            synth(
+                model.as_deref(),
+                &out,
+                &expression,
+                views,
+                &unit,
+                &occluder,
+                defects,
+                seed,
+            ),
         )
+    }
+}
+
+/// The ICT model from its archive, or the built-in one.
+pub(crate) fn load_ict(path: Option<&Path>) -> Result<morphface::model::ict::IctModel> {
+    use morphface::model::ict::IctModel;
+    match path {
+        Some(p) => IctModel::load(p).map_err(|e| e.to_string()),
+        None => IctModel::built_in().map_err(|e| format!("built-in ICT model: {e}")),
     }
 }
 
@@ -70,7 +90,7 @@ struct SynthDefects {
 
 #[allow(clippy::too_many_arguments)] // one argument per CLI flag group
 fn synth(
-    model_path: &Path,
+    model_path: Option<&Path>,
     out: &Path,
     expression: &str,
     views: usize,
@@ -97,7 +117,7 @@ fn synth(
     if !(0.0..=1.0).contains(&defects.outliers) {
         return Err(format!("--outliers is a fraction in [0, 1], got {}", defects.outliers));
     }
-    use morphface::model::ict::{Expression, IctModel};
+    use morphface::model::ict::Expression;
     use morphface::synth::{Occluder, ScanSpec, Unit, simulate};
     let expression = Expression::ALL
         .into_iter()
@@ -126,7 +146,7 @@ fn synth(
         2 => vec![-35.0, 35.0],
         v => return Err(format!("--views must be 1 or 2, got {v}")),
     };
-    let model = IctModel::load(model_path).map_err(|e| e.to_string())?;
+    let model = load_ict(model_path)?;
     let identity = morphface::synth::seeded_identity(seed, model.identity.len());
     let spec = ScanSpec {
         identity,

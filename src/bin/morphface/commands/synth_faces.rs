@@ -9,8 +9,9 @@ use std::path::{Path, PathBuf};
 /// `morphface synth-faces`.
 #[derive(clap::Args)]
 pub(crate) struct SynthFacesArgs {
+    /// The ICT model archive (ict_face_only.npz); without it, the built-in model.
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
     #[arg(long)]
     out: PathBuf,
     #[arg(long, default_value_t = 20)]
@@ -41,7 +42,7 @@ impl SynthFacesArgs {
         emit(
             json,
             synth_faces(
-                &m,
+                m.as_deref(),
                 &out,
                 first_identity..first_identity + identities,
                 &expressions,
@@ -53,14 +54,14 @@ impl SynthFacesArgs {
 }
 
 pub fn synth_faces(
-    model: &Path,
+    model: Option<&Path>,
     out: &Path,
     identities: std::ops::Range<usize>,
     expressions: &str,
     detail_mm: f64,
     seed: u64,
 ) -> Result<Value> {
-    use morphface::model::ict::{Expression, IctModel};
+    use morphface::model::ict::Expression;
     if !(detail_mm.is_finite() && detail_mm >= 0.0) {
         return Err(format!(
             "--detail-mm must be a finite non-negative number, got {detail_mm}"
@@ -82,7 +83,7 @@ pub fn synth_faces(
             }
         }
     }
-    let ict = IctModel::load(model).map_err(|e| e.to_string())?;
+    let ict = super::synth::load_ict(model)?;
     let dir = out.join("faces");
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut csv = String::from("mesh,identity,expression\n");
