@@ -30,24 +30,29 @@ r.mesh.save(out / "james_registered.ply")
 target = morphface.register(SCANS / "nricp" / "faceTarget.ply")
 print(f"faceTarget (no landmarks): detection score {target.detection['score']:.2f}")
 
-# 2. Build a model from a folder of registered faces. Here: faces the
-#    built-in template's model space would give, four people with two
-#    expressions each (in a real study, the registrations of your scans).
+# 2. Build a model from a folder of registered faces (in a study: the
+#    registrations of your scans, named PERSON_EXPRESSION.ply). Here the
+#    folder is filled first with faces made from the template by smooth
+#    personal and expression changes: four people, two expressions each.
 templ = morphface.Template.ict()
+folder = out / "faces"
+folder.mkdir(exist_ok=True)
 rng = np.random.default_rng(0)
 base = templ.mesh.vertices
-faces, ids, exprs = [], [], []
 for person in range(4):
     neutral = base + 0.3 * np.sin(base @ rng.normal(size=(3, 3)) * 0.1)
-    for expression in ("neutral", "smile"):
-        offset = 0 if expression == "neutral" else 0.2 * np.cos(base @ rng.normal(size=(3, 3)) * 0.1)
-        faces.append(neutral + offset)
-        ids.append(f"person{person}")
-        exprs.append(expression)
+    smile = neutral + 0.2 * np.cos(base @ rng.normal(size=(3, 3)) * 0.1)
+    for expression, vertices in (("neutral", neutral), ("smile", smile)):
+        morphface.Mesh(vertices, templ.mesh.triangles).save(folder / f"person{person}_{expression}.ply")
+
+files = sorted(folder.glob("*.ply"))
+faces = [morphface.Mesh.load(f) for f in files]
+ids = [f.stem.split("_")[0] for f in files]
+exprs = [f.stem.split("_")[1] for f in files]
 model = morphface.Model.build(faces, ids, exprs, templ.mesh.triangles, templ.landmarks,
                               identity_components=3, expression_components=1)
 model.save(out / "model.npz")
-print(model)
+print(f"{model} from {len(files)} files in {folder}")
 
 # 3. Fit a partial scan: only the front half of a face is seen; the model
 #    completes the rest, with larger uncertainty where nothing was seen.

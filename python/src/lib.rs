@@ -625,14 +625,15 @@ impl Model {
         let model = self.inner.clone();
         let fit = py.detach(|| morphface::model::fit_mesh(&model, &positions, observed.as_deref(), &options));
         let fit = check(py, fit)?;
-        let mesh = TriMesh::new(fit.positions.clone(), self.inner.triangles.clone());
+        let mesh = TriMesh::new(fit.positions, self.inner.triangles.clone());
+        let pose = matrix4(py, &fit.pose).unbind();
         Ok(ModelFit {
-            identity: fit.coefficients.identity.clone().into_pyarray(py).unbind(),
-            expression: fit.coefficients.expression.clone().into_pyarray(py).unbind(),
+            identity: fit.coefficients.identity.into_pyarray(py).unbind(),
+            expression: fit.coefficients.expression.into_pyarray(py).unbind(),
             mesh: Mesh { inner: Arc::new(mesh) },
-            vertex_sd: fit.vertex_sd.clone().into_pyarray(py).unbind(),
+            vertex_sd: fit.vertex_sd.into_pyarray(py).unbind(),
             noise_sd: fit.noise_sd,
-            pose: matrix4(py, &fit.pose).unbind(),
+            pose,
         })
     }
 
@@ -853,13 +854,15 @@ fn register(
         Some(d) => to_dict(py, d)?.unbind(),
         None => py.None(),
     };
+    let (metrics, timings) = (to_dict(py, &r.metrics)?.unbind(), to_dict(py, &r.timings)?.unbind());
+    // The per-vertex arrays move into numpy as they are (no copy).
     Ok(Registration {
-        corresponded: r.corresponded.clone().into_pyarray(py).unbind(),
-        distances: r.distances.clone().into_pyarray(py).unbind(),
+        corresponded: r.corresponded.into_pyarray(py).unbind(),
+        distances: r.distances.into_pyarray(py).unbind(),
         landmarks: points_array(py, &r.landmarks).unbind(),
         alignment: matrix4(py, &r.alignment).unbind(),
-        metrics: to_dict(py, &r.metrics)?.unbind(),
-        timings: to_dict(py, &r.timings)?.unbind(),
+        metrics,
+        timings,
         detection,
         landmark_trust: r.landmark_trust,
         used_prior,
