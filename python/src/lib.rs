@@ -71,12 +71,19 @@ fn array<'py>(obj: &Bound<'py, PyAny>, what: &str, columns: usize) -> PyResult<B
             shape(a)
         )));
     }
-    if !a.is_c_contiguous() {
-        return Err(PyValueError::new_err(format!(
-            "{what} must be C-contiguous (numpy.ascontiguousarray makes it so)"
-        )));
-    }
+    c_contiguous(a, what)?;
     Ok(a.clone())
+}
+
+/// The library reads arrays in place as rows of values: C order only.
+fn c_contiguous(a: &Bound<'_, PyUntypedArray>, what: &str) -> PyResult<()> {
+    if a.is_c_contiguous() {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{what} must be C-contiguous (numpy.ascontiguousarray makes it so)"
+        )))
+    }
 }
 
 /// `(n, 3)` float64 points, every coordinate finite unless `allow_nan`.
@@ -142,11 +149,7 @@ fn indices(obj: &Bound<'_, PyAny>, what: &str, columns: usize, bound: usize) -> 
             shape(a)
         )));
     }
-    if !a.is_c_contiguous() {
-        return Err(PyValueError::new_err(format!(
-            "{what} must be C-contiguous (numpy.ascontiguousarray makes it so)"
-        )));
-    }
+    c_contiguous(a, what)?;
     // Range first (in numpy, whatever the width), then one cast to int64.
     if a.len() > 0 {
         let lo: i128 = np.call_method1("min", (a,))?.extract()?;

@@ -60,23 +60,8 @@ impl Edges {
         // in the mesh), then each small group sorted by the larger vertex and
         // the corner: the order of a full sort by (edge, corner), several
         // times faster on scans of a million corners.
-        let n = mesh.positions.len().max(
-            mesh.triangles
-                .iter()
-                .flatten()
-                .map(|&v| v as usize + 1)
-                .max()
-                .unwrap_or(0),
-        );
-        let mut start = vec![0usize; n + 1];
-        for tri in &mesh.triangles {
-            for k in 0..3 {
-                start[tri[k].min(tri[(k + 1) % 3]) as usize + 1] += 1;
-            }
-        }
-        for v in 0..n {
-            start[v + 1] += start[v];
-        }
+        let start = corner_groups(mesh);
+        let n = start.len() - 1;
         let mut fill = start.clone();
         let mut grouped: Vec<(u32, u32)> = vec![(0, 0); mesh.triangles.len() * 3];
         for (t, tri) in mesh.triangles.iter().enumerate() {
@@ -160,12 +145,10 @@ impl Edges {
     }
 }
 
-/// Per vertex: whether it ends a boundary edge (an edge of one triangle).
-/// The same as [`Edges::boundary_vertex_flags`] without building the edges,
-/// at a fraction of the cost on a scan of millions of triangles: each
-/// edge's far vertex grouped under its near one (a counting sort), each
-/// small group sorted, the values seen once marked.
-pub fn boundary_vertex_flags(mesh: &TriMesh) -> Vec<bool> {
+/// The offsets of a counting sort of the corners by their edge's smaller
+/// vertex: the corners whose edge starts at `v` get the slots
+/// `start[v]..start[v + 1]` (one row per vertex, referenced or not).
+fn corner_groups(mesh: &TriMesh) -> Vec<usize> {
     let n = mesh.positions.len().max(
         mesh.triangles
             .iter()
@@ -183,6 +166,17 @@ pub fn boundary_vertex_flags(mesh: &TriMesh) -> Vec<bool> {
     for v in 0..n {
         start[v + 1] += start[v];
     }
+    start
+}
+
+/// Per vertex: whether it ends a boundary edge (an edge of one triangle).
+/// The same as [`Edges::boundary_vertex_flags`] without building the edges,
+/// at a fraction of the cost on a scan of millions of triangles: each
+/// edge's far vertex grouped under its near one (a counting sort), each
+/// small group sorted, the values seen once marked.
+pub fn boundary_vertex_flags(mesh: &TriMesh) -> Vec<bool> {
+    let start = corner_groups(mesh);
+    let n = start.len() - 1;
     let mut fill = start[..n].to_vec();
     let mut far = vec![0u32; mesh.triangles.len() * 3];
     for tri in &mesh.triangles {
