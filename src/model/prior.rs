@@ -498,6 +498,9 @@ pub fn fit_prior(
     const NORMAL_REFRESH: usize = 4;
     let rules = CorrespondenceRules::default();
     let mut previous: Option<Vec<correspondence::Correspondence>> = None;
+    // B x after the last iteration's solve: the next one starts from it
+    // unless the sample changes.
+    let mut solved_displacement: Option<Vec<nalgebra::Vector3<f64>>> = None;
     let trust_iteration = coarse_iterations / 2;
     let mut landmark_trust = 1.0;
     for iter in 0..options.iterations {
@@ -518,7 +521,10 @@ pub fn fit_prior(
         // the whole instance every few iterations only (they turn slowly,
         // and only the 60° compatibility rule reads them), in between turned
         // with the similarity.
-        let displacement = level.displacement(&x);
+        let displacement = match solved_displacement.take() {
+            Some(d) if iter != coarse_iterations => d,
+            _ => level.displacement(&x),
+        };
         if iter % NORMAL_REFRESH == 0 || iter == coarse_iterations {
             mesh.positions = instance(&x);
             normals = vertex_normals(&mesh, NormalWeighting::Angle);
@@ -645,6 +651,7 @@ pub fn fit_prior(
             };
         }
         previous = Some(corr);
+        solved_displacement = Some(moved);
     }
     let inst = instance(&x);
     PriorFit {
