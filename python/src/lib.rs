@@ -717,22 +717,15 @@ fn prior_choice(prior: &Bound<'_, PyAny>) -> PyResult<PriorChoice> {
     ))
 }
 
-/// The prior a choice means for `template`, as the command line reads `--prior`.
+/// The prior a choice means for `template`, as the command line reads
+/// `--prior` (the registration itself refuses one of another topology).
 fn resolve_prior(choice: PriorChoice, template: &CoreTemplate) -> Result<Option<ShapePrior>, FfiError> {
-    let prior = match choice {
-        PriorChoice::None => return Ok(None),
-        PriorChoice::Auto => return Ok(ShapePrior::auto_for(&template.mesh)?),
-        PriorChoice::File(path) => ShapePrior::load_any(&path)?,
-        PriorChoice::Model(m) => ShapePrior::from_model(&m),
-    };
-    if prior.mean.len() != template.mesh.vertex_count() {
-        return Err(FfiError::invalid(format!(
-            "the prior has {} vertices, the template {} (a prior must have the template's topology)",
-            prior.mean.len(),
-            template.mesh.vertex_count()
-        )));
-    }
-    Ok(Some(prior))
+    Ok(match choice {
+        PriorChoice::None => None,
+        PriorChoice::Auto => ShapePrior::auto_for(&template.mesh)?,
+        PriorChoice::File(path) => Some(ShapePrior::load_any(&path)?),
+        PriorChoice::Model(m) => Some(ShapePrior::from_model(&m)),
+    })
 }
 
 /// Landmarks as the template needs them: (count, 3) float64 with NaN rows
@@ -802,7 +795,6 @@ fn register(
         mouth_curve,
         ..RegistrationOptions::default()
     };
-    check(py, options.validate())?;
     let scan = as_mesh(py, scan, "scan")?.inner;
     // The progress callback runs on this thread with the GIL taken back for
     // it; a KeyboardInterrupt (or any exception it raises) cancels the

@@ -236,6 +236,12 @@ def test_library_errors_are_morphface_errors(tmp_path, james):
         morphface.register(james, landmarks_of(JAMES_LANDMARKS), scan_resolution=-1.0)
     with pytest.raises(morphface.FileError):
         morphface.register(james, landmarks_of(JAMES_LANDMARKS), prior=str(tmp_path / "no-prior.npz"))
+    # A model of another topology as the prior: the library's own refusal.
+    small = morphface.Model.build([np.eye(3), 1.1 * np.eye(3)], ["a", "b"], ["neutral", "neutral"],
+                                  np.array([[0, 1, 2]]), np.array([0, 1, 2]), identity_components=1,
+                                  expression_components=0)
+    with pytest.raises(morphface.InvalidArgumentError, match="the prior has 3 vertices"):
+        morphface.register(james, landmarks_of(JAMES_LANDMARKS), prior=small)
     with pytest.raises(TypeError, match="prior"):
         morphface.register(james, landmarks_of(JAMES_LANDMARKS), prior=3)
     # Collinear landmarks: the library's own check, as a status.

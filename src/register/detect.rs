@@ -312,6 +312,9 @@ pub fn detect_landmarks(
     let t_start = Instant::now();
     scan.validate().map_err(RegisterError::Scan)?;
     template.mesh.validate().map_err(RegisterError::Template)?;
+    if let Some(p) = prior {
+        check_topology(p, template)?;
+    }
     if options.directions == 0
         || options.rolls == 0
         || options.coarse_kept == 0
@@ -601,7 +604,6 @@ pub fn detect_landmarks(
             * pose.scale;
     let face: Vec<Point3<f64>> = match prior {
         Some(prior) => {
-            check_topology(prior, template)?;
             let none = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); template.landmarks.len()];
             let target = FitTarget {
                 scan: &scan_surface,

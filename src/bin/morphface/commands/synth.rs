@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 pub(crate) struct SynthArgs {
     /// The ICT model archive (ict_face_only.npz); without it, the built-in
     /// model (the template with the prior's 100 identity modes and 53
-    /// expression shapes, the same faces to 0.5 µm per mode).
+    /// expression shapes: the same faces to within 0.05 mm).
     #[arg(long)]
     model: Option<PathBuf>,
     #[arg(long)]
