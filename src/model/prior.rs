@@ -311,6 +311,13 @@ pub struct PriorFitOptions {
     /// with about 1.5 mm of noise sit at 0.025-0.036 IOD there, with 4 mm at
     /// 0.065-0.09 (facebench), and those pull the face sideways. 0: off.
     pub landmark_noise_iod: f64,
+    /// The pose step after each solve: one point-to-plane Gauss-Newton
+    /// step (true), or a weighted Umeyama fit of the closest points
+    /// (false). Closest points hold a pose back along the surface (a head
+    /// pitched about its ears, a face slid up under a fringe): without
+    /// landmarks the Umeyama step left facebench's any-pose scans 2-12 mm
+    /// off; with them, dev 0.935 -> 0.912 mm.
+    pub point_to_plane_pose: bool,
 }
 
 impl Default for PriorFitOptions {
@@ -330,6 +337,7 @@ impl Default for PriorFitOptions {
             detail_sd_iod: 0.008,
             detail_normal_smoothing: 10,
             landmark_noise_iod: 0.04,
+            point_to_plane_pose: true,
         }
     }
 }
@@ -642,13 +650,22 @@ pub fn fit_prior(
         }
         // Rotation and translation only: size is the identity modes' business
         // (the first ICT mode is mostly scale), so the landmark scale stays.
-        let scaled: Vec<Point3<f64>> = src.iter().map(|p| Point3::from(p.coords * t.scale)).collect();
-        if let Ok(u) = umeyama(&scaled, &dst, Some(&ww), false) {
-            t = Similarity {
-                scale: t.scale * u.scale,
-                rotation: u.rotation,
-                translation: u.translation,
-            };
+        if options.point_to_plane_pose {
+            let normals_at: Vec<nalgebra::Vector3<f64>> = corr
+                .iter()
+                .filter(|c| c.status == Status::Accepted)
+                .map(|c| c.normal)
+                .collect();
+            t = point_to_plane_pose_step(&t, &src, &dst, &ww, &normals_at, POINT_WEIGHT);
+        } else {
+            let scaled: Vec<Point3<f64>> = src.iter().map(|p| Point3::from(p.coords * t.scale)).collect();
+            if let Ok(u) = umeyama(&scaled, &dst, Some(&ww), false) {
+                t = Similarity {
+                    scale: t.scale * u.scale,
+                    rotation: u.rotation,
+                    translation: u.translation,
+                };
+            }
         }
         previous = Some(corr);
         solved_displacement = Some(moved);
@@ -661,6 +678,70 @@ pub fn fit_prior(
         similarity: t,
         positions: inst.iter().map(|p| t.apply(p)).collect(),
         landmark_trust,
+    }
+}
+
+/// One Gauss-Newton step of the rigid part of `t` (prior frame to scan):
+/// the first `normals.len()` pairs `src → dst` are closest points, each a
+/// point-to-plane residual along its scan normal plus a weak
+/// point-to-point one (`point_weight`); the rest are landmarks, point to
+/// point. Point-to-plane pairs let the pose slide along the surface in one
+/// step, where point-to-point closest points hold it back.
+fn point_to_plane_pose_step(
+    t: &Similarity,
+    src: &[Point3<f64>],
+    dst: &[Point3<f64>],
+    weights: &[f64],
+    normals: &[nalgebra::Vector3<f64>],
+    point_weight: f64,
+) -> Similarity {
+    use nalgebra::{Matrix6, Vector3, Vector6};
+    let moved: Vec<Point3<f64>> = src.iter().map(|p| t.apply(p)).collect();
+    let total: f64 = weights.iter().sum();
+    if moved.len() < 6 || total <= 0.0 {
+        return *t;
+    }
+    let centre = moved
+        .iter()
+        .zip(weights)
+        .map(|(p, w)| p.coords * *w)
+        .sum::<Vector3<f64>>()
+        / total;
+    let mut a = Matrix6::<f64>::zeros();
+    let mut b = Vector6::<f64>::zeros();
+    let mut add = |r: Vector3<f64>, dir: Vector3<f64>, residual: f64, w: f64| {
+        let rn = r.cross(&dir);
+        let j = Vector6::new(rn.x, rn.y, rn.z, dir.x, dir.y, dir.z);
+        a += j * j.transpose() * w;
+        b -= j * (residual * w);
+    };
+    for (i, (p, q)) in moved.iter().zip(dst).enumerate() {
+        let r = p.coords - centre;
+        let d = p - q;
+        let w = weights[i];
+        let planar = i < normals.len();
+        if planar {
+            add(r, normals[i], d.dot(&normals[i]), w);
+        }
+        let pw = if planar { point_weight * w } else { w };
+        for axis in [Vector3::x(), Vector3::y(), Vector3::z()] {
+            add(r, axis, d.dot(&axis), pw);
+        }
+    }
+    let trace = a.trace() / 6.0;
+    for k in 0..6 {
+        a[(k, k)] += 1e-9 * trace;
+    }
+    let Some(x) = a.cholesky().map(|c| c.solve(&b)) else {
+        return *t;
+    };
+    let rotation = nalgebra::Rotation3::new(Vector3::new(x[0], x[1], x[2]));
+    let shift = Vector3::new(x[3], x[4], x[5]);
+    // p ↦ centre + R (p − centre) + shift, after t.
+    Similarity {
+        scale: t.scale,
+        rotation: rotation * t.rotation,
+        translation: centre + rotation * (t.translation - centre) + shift,
     }
 }
 
