@@ -142,10 +142,10 @@ fn the_prior_start_is_nearer_the_scan_than_the_aligned_template() {
     let s = scan();
     let a = align(template(), &s.landmarks).unwrap();
     let prepared = prepare_scan(&s.scan, &a, &RegistrationOptions::default()).unwrap();
-    let plain = start_shape(template(), None, &a, &prepared.surface, &s.landmarks).unwrap();
+    let plain = start_shape(template(), None, &a, &prepared.surface, &s.landmarks, 1.0).unwrap();
     assert_eq!(plain.positions, a.mesh.positions);
     assert_eq!(plain.landmark_trust, 1.0);
-    let fitted = start_shape(template(), Some(prior()), &a, &prepared.surface, &s.landmarks).unwrap();
+    let fitted = start_shape(template(), Some(prior()), &a, &prepared.surface, &s.landmarks, 1.0).unwrap();
     // The simulated landmarks are as good as the fit expects.
     assert_eq!(fitted.landmark_trust, 1.0);
     let (plain, fitted) = (plain.positions, fitted.positions);
@@ -163,7 +163,7 @@ fn the_prior_start_is_nearer_the_scan_than_the_aligned_template() {
         mean: prior().mean[..100].to_vec(),
         ..prior().clone()
     };
-    let e = start_shape(template(), Some(&small), &a, &prepared.surface, &s.landmarks).unwrap_err();
+    let e = start_shape(template(), Some(&small), &a, &prepared.surface, &s.landmarks, 1.0).unwrap_err();
     assert!(e.to_string().contains("the prior has 100 vertices"), "{e}");
 }
 
@@ -226,7 +226,7 @@ fn the_stages_by_hand_are_the_registration() {
     let options = RegistrationOptions::default();
     let a = align(t, &s.landmarks).unwrap();
     let prepared = prepare_scan(&s.scan, &a, &options).unwrap();
-    let start = start_shape(t, Some(prior()), &a, &prepared.surface, &s.landmarks).unwrap();
+    let start = start_shape(t, Some(prior()), &a, &prepared.surface, &s.landmarks, 1.0).unwrap();
     let (start, landmark_trust) = (start.positions, start.landmark_trust);
     let mesh = TriMesh::new(start.clone(), a.mesh.triangles.clone());
     let schedule = &options.with_prior;

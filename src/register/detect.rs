@@ -75,6 +75,12 @@ pub struct DetectionOptions {
     pub ambiguous_ratio: f64,
     /// A landmark farther than this from the scan (fraction of the IOD) is not shown.
     pub shown_distance_iod: f64,
+    /// What the detected landmarks weigh in the registration that follows,
+    /// relative to annotated ones. They are the fitted face's own reading
+    /// of the scan, no information the surface does not hold, and their
+    /// millimetres of bias pull the fits sideways (facebench dev without
+    /// landmarks: 1.325 mm at 1, 1.269 at 0.1, 1.270 at 0.03).
+    pub landmark_weight: f64,
 }
 
 impl Default for DetectionOptions {
@@ -97,6 +103,7 @@ impl Default for DetectionOptions {
             second_face_new: 0.6,
             ambiguous_ratio: 0.97,
             shown_distance_iod: 0.08,
+            landmark_weight: 0.1,
         }
     }
 }
@@ -337,6 +344,7 @@ pub fn detect_landmarks(
         ("second_face_new", options.second_face_new),
         ("ambiguous_ratio", options.ambiguous_ratio),
         ("shown_distance_iod", options.shown_distance_iod),
+        ("landmark_weight", options.landmark_weight),
     ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(RegisterError::Invalid(format!(

@@ -292,6 +292,10 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
             Some(d)
         }
     };
+    let landmark_weight = match landmarks {
+        ScanLandmarks::Given(_) => 1.0,
+        ScanLandmarks::Detected(o) => o.landmark_weight,
+    };
     let scan_landmarks: &[Point3<f64>] = match (&landmarks, &detection) {
         (ScanLandmarks::Given(l), _) => l,
         (ScanLandmarks::Detected(_), Some(d)) => &d.fitted_landmarks,
@@ -311,7 +315,14 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
     let start::StartShape {
         positions: start,
         landmark_trust,
-    } = start::start_shape(template, prior, &aligned, &prepared.surface, scan_landmarks)?;
+    } = start::start_shape(
+        template,
+        prior,
+        &aligned,
+        &prepared.surface,
+        scan_landmarks,
+        landmark_weight,
+    )?;
     timings.prior = t.elapsed().as_secs_f64();
     tick()?;
 
@@ -327,7 +338,8 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
         scan_landmarks,
         inliers: &aligned.inliers,
         start: &start,
-        landmark_trust,
+        // The non-rigid fit weighs detected landmarks the same way.
+        landmark_trust: landmark_trust * landmark_weight,
         edge: aligned.edge,
         constraints: &constraints,
         options: &options,

@@ -23,13 +23,16 @@ pub struct StartShape {
 
 /// The start shape in the scan's frame: `aligned`'s vertices without a
 /// prior; with one (on the template's topology), its instance fitted to
-/// `scan` and `scan_landmarks` from the alignment.
+/// `scan` and `scan_landmarks` from the alignment. `landmark_weight` scales
+/// the prior fit's landmark weights: 1 for annotated landmarks,
+/// [`super::DetectionOptions::landmark_weight`] for detected ones.
 pub fn start_shape(
     template: &Template,
     prior: Option<&ShapePrior>,
     aligned: &Aligned,
     scan: &SurfaceIndex,
     scan_landmarks: &[Point3<f64>],
+    landmark_weight: f64,
 ) -> Result<StartShape, RegisterError> {
     let Some(prior) = prior else {
         return Ok(StartShape {
@@ -49,13 +52,18 @@ pub fn start_shape(
         landmarks: scan_landmarks,
         edge: aligned.edge,
     };
+    let defaults = PriorFitOptions::default();
+    let options = PriorFitOptions {
+        landmark_weight: defaults.landmark_weight.map(|w| w * landmark_weight),
+        ..defaults
+    };
     let fit = fit_prior(
         prior,
         &aligned.mesh.triangles,
         &template.landmarks,
         &target,
         &prior_to_scan,
-        &PriorFitOptions::default(),
+        &options,
     );
     Ok(StartShape {
         positions: fit.positions,
