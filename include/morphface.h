@@ -1518,7 +1518,9 @@ mf_status mf_register(const struct mf_template *template_,
  * template's landmarks on it, in the scan's frame and units: `count` is the
  * capacity in landmarks, at least the template's landmark count (68 for the
  * built-in one); `points` receives 3 doubles per landmark (x, y, z per landmark, NaN where the scan does not show
- * it), `confidence` (may be NULL) one value per landmark in [0, 1]. The template's
+ * it), `confidence` (may be NULL) one value per landmark in [0, 1] (the pose's
+ * score times the share of the face the scan shows, lowered by the landmark's
+ * distance from the scan: all small for a scan of the back of a head). The template's
  * shape prior (the built-in ICT prior for templates of its topology) is
  * fitted to read them off; a template without one is placed rigidly.
  * `MF_ERROR_NO_OVERLAP` when the scan shows no face or more than one.

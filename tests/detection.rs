@@ -159,3 +159,34 @@ fn scans_without_one_face_are_refused() {
     let e = detect_landmarks(&template, Some(&prior), &s.scan, &bad).unwrap_err();
     assert!(e.to_string().contains("tolerance_iod"), "{e}");
 }
+
+/// A scan that shows the head but not its face (everything within 1.3
+/// IODs of the nose tip cut away) has a pose the search can only guess:
+/// the detection says so (`uncertain`, confidences scaled down by the face
+/// coverage), where the whole scan is certain.
+#[test]
+fn a_scan_without_the_face_is_uncertain() {
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let s = scan(21, [10.0, 30.0, 0.0], Unit::Millimetres, Expression::Neutral);
+    let nose = s.truth[template.landmarks[30] as usize];
+    let away = |v: &u32| (s.scan.positions[*v as usize] - nose).norm() > 1.3 * s.iod;
+    let headless = TriMesh::new(
+        s.scan.positions.clone(),
+        s.scan
+            .triangles
+            .iter()
+            .filter(|t| t.iter().all(away))
+            .copied()
+            .collect(),
+    );
+    let mut coverage = Vec::new();
+    for (what, mesh, uncertain) in [("whole", &s.scan, false), ("without the face", &headless, true)] {
+        let d = detect_landmarks(&template, Some(&prior), mesh, &DetectionOptions::default()).unwrap();
+        println!("{what}: face coverage {:.3}, score {:.2}", d.face_coverage, d.score);
+        assert_eq!(d.uncertain, uncertain, "{what}: face coverage {:.3}", d.face_coverage);
+        assert!(d.confidence.iter().all(|&c| c <= d.score * d.face_coverage + 1e-12));
+        coverage.push(d.face_coverage);
+    }
+    assert!(coverage[0] > 0.6 && coverage[1] < 0.1, "face coverage {coverage:?}");
+}

@@ -81,6 +81,10 @@ pub struct DetectionOptions {
     /// millimetres of bias pull the fits sideways (facebench dev without
     /// landmarks: 1.325 mm at 1, 1.269 at 0.1, 1.270 at 0.03).
     pub landmark_weight: f64,
+    /// A face coverage ([`Detection::face_coverage`]) below this makes the
+    /// detection `uncertain` (facebench's any-pose scans from behind the
+    /// head: 0.01-0.14; every scan that shows the face: 0.29 or more).
+    pub uncertain_coverage: f64,
 }
 
 impl Default for DetectionOptions {
@@ -104,6 +108,7 @@ impl Default for DetectionOptions {
             ambiguous_ratio: 0.97,
             shown_distance_iod: 0.08,
             landmark_weight: 0.1,
+            uncertain_coverage: 0.2,
         }
     }
 }
@@ -118,8 +123,8 @@ pub struct Detection {
     /// The same, the hidden ones included: the fitted face's guess of them.
     #[serde(skip)]
     pub fitted_landmarks: Vec<Point3<f64>>,
-    /// Per landmark in [0, 1]: the pose's score, lowered by the landmark's
-    /// distance from the scan (0 where it is NaN).
+    /// Per landmark in [0, 1]: the pose's score times the face coverage,
+    /// lowered by the landmark's distance from the scan (0 where it is NaN).
     pub confidence: Vec<f64>,
     /// Takes the template's frame to the scan's.
     #[serde(skip)]
@@ -132,6 +137,16 @@ pub struct Detection {
     /// from it (0 when none).
     pub score: f64,
     pub runner_up_score: f64,
+    /// The share of the face (the template's vertices within an IOD of the
+    /// nose tip) that the scan shows, at the fitted face: near 0 for a scan
+    /// of the back or top of a head, whose pose and landmarks are guesses
+    /// (the per-landmark `confidence` includes it).
+    pub face_coverage: f64,
+    /// The face coverage is below [`DetectionOptions::uncertain_coverage`]:
+    /// the scan shows too little of the face for its pose and landmarks to
+    /// be more than a guess (the registration still runs; callers should
+    /// treat its result as such).
+    pub uncertain: bool,
     /// Starts searched.
     pub starts: usize,
     /// Whether the landmarks come from a fitted prior or the rigidly placed template.
@@ -345,6 +360,7 @@ pub fn detect_landmarks(
         ("ambiguous_ratio", options.ambiguous_ratio),
         ("shown_distance_iod", options.shown_distance_iod),
         ("landmark_weight", options.landmark_weight),
+        ("uncertain_coverage", options.uncertain_coverage),
     ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(RegisterError::Invalid(format!(
@@ -634,6 +650,12 @@ pub fn detect_landmarks(
 
     // 4. The landmarks, and whether the scan shows them.
     let shown = options.shown_distance_iod * iod_t * pose.scale;
+    let face_region: Vec<usize> = (0..tpos.len()).filter(|&i| (tpos[i] - nose).norm() < iod_t).collect();
+    let face_coverage = face_region
+        .iter()
+        .filter(|&&v| scan_surface.closest_point_within(&face[v], shown).is_some())
+        .count() as f64
+        / face_region.len().max(1) as f64;
     let mut landmarks = Vec::with_capacity(template.landmarks.len());
     let mut fitted = Vec::with_capacity(template.landmarks.len());
     let mut confidence = Vec::with_capacity(template.landmarks.len());
@@ -644,7 +666,7 @@ pub fn detect_landmarks(
         match scan_surface.closest_point_within(&p, shown).map(|h| h.distance) {
             Some(d) if p.x.is_finite() => {
                 landmarks.push(p);
-                confidence.push(best.score * (1.0 - d / shown));
+                confidence.push(best.score * face_coverage * (1.0 - d / shown));
             }
             _ => {
                 landmarks.push(nan);
@@ -661,6 +683,8 @@ pub fn detect_landmarks(
         scale: pose.scale,
         score: best.score,
         runner_up_score: runner_up,
+        face_coverage,
+        uncertain: face_coverage < options.uncertain_coverage,
         starts,
         prior_fitted: prior.is_some(),
         seconds: t_start.elapsed().as_secs_f64(),

@@ -94,6 +94,9 @@ pub(crate) fn register(
         }
         e => format!("registration failed: {e}"),
     })?;
+    if let Some(d) = &r.detection {
+        warn_if_uncertain(d, scan_path);
+    }
     io::write_mesh(out, &r.mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
     if let Some(path) = corresponded {
         let text: String = r
@@ -178,4 +181,17 @@ pub(crate) enum Output {
     Json,
     /// Nothing (batch workers).
     Quiet,
+}
+
+/// A warning on standard error when a detection found too little of a face
+/// for its pose and landmarks to be more than a guess.
+pub fn warn_if_uncertain(d: &morphface::register::detect::Detection, scan: &std::path::Path) {
+    if d.uncertain {
+        eprintln!(
+            "warning: {} shows {:.0} % of the face (a scan of the back or top of a head?): its pose and landmarks \
+             are guesses; annotated landmarks would pin them",
+            scan.display(),
+            100.0 * d.face_coverage
+        );
+    }
 }

@@ -1,6 +1,6 @@
 //! `morphface landmarks`.
 
-use crate::registration::load_prior;
+use crate::registration::{load_prior, warn_if_uncertain};
 use crate::{Result, load, read_scan_landmarks};
 use morphface::io;
 use morphface::mesh::repair::RepairOptions;
@@ -62,6 +62,7 @@ fn landmarks_command(
     morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
     let d = detect_landmarks(&template, prior.as_ref(), &scan, &DetectionOptions::default())
         .map_err(|e| format!("landmark detection failed: {e}"))?;
+    warn_if_uncertain(&d, scan_path);
     io::landmarks::write_landmarks_text(out, &d.landmarks).map_err(|e| e.to_string())?;
     let iod = morphface::face::inter_ocular_distance(&d.fitted_landmarks);
     // Each checked landmark's distance to the detected one (None where either is missing).
