@@ -844,6 +844,9 @@ fn register(
     if let Some(e) = pending {
         return Err(e);
     }
+    // A Ctrl-C after the last progress check is raised here, from this
+    // call, rather than at whatever bytecode the interpreter runs next.
+    py.check_signals()?;
     let (r, used_prior) = check(py, result)?;
     let detection = match &r.detection {
         Some(d) => to_dict(py, d)?.unbind(),
