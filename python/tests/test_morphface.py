@@ -273,8 +273,12 @@ def test_progress_and_cancellation(james):
 
 def test_keyboard_interrupt_stops_a_registration(james):
     # What Ctrl-C does: the signal handler raises in the main thread at the
-    # next check, here from the progress callback's first call.
+    # next check, here from the progress callback's first call. Python's own
+    # handler is installed for the test: a process started in the background
+    # by a non-interactive shell (a CI script's `&`) inherits SIGINT ignored,
+    # and then interrupt_main does nothing.
     import _thread
+    import signal
 
     calls = []
 
@@ -283,8 +287,12 @@ def test_keyboard_interrupt_stops_a_registration(james):
             _thread.interrupt_main()
         calls.append(f)
 
-    with pytest.raises(KeyboardInterrupt):
-        morphface.register(james, landmarks_of(JAMES_LANDMARKS), progress=interrupt_once)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            morphface.register(james, landmarks_of(JAMES_LANDMARKS), progress=interrupt_once)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert len(calls) <= 2, "stopped at once, not at the end"
 
 
