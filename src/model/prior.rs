@@ -636,11 +636,14 @@ pub fn fit_prior(
         let mut src = Vec::new();
         let mut dst = Vec::new();
         let mut ww = Vec::new();
+        // The closest points' scan normals, for the point-to-plane step.
+        let mut scan_normals = Vec::new();
         for (row, c) in corr.iter().enumerate() {
             if c.status == Status::Accepted {
                 src.push(at_sample(row));
                 dst.push(c.target);
                 ww.push(c.weight);
+                scan_normals.push(c.normal);
             }
         }
         for (v, q) in &lm_pairs {
@@ -651,12 +654,7 @@ pub fn fit_prior(
         // Rotation and translation only: size is the identity modes' business
         // (the first ICT mode is mostly scale), so the landmark scale stays.
         if options.point_to_plane_pose {
-            let normals_at: Vec<nalgebra::Vector3<f64>> = corr
-                .iter()
-                .filter(|c| c.status == Status::Accepted)
-                .map(|c| c.normal)
-                .collect();
-            t = point_to_plane_pose_step(&t, &src, &dst, &ww, &normals_at, POINT_WEIGHT);
+            t = point_to_plane_pose_step(&t, &src, &dst, &ww, &scan_normals, POINT_WEIGHT);
         } else {
             let scaled: Vec<Point3<f64>> = src.iter().map(|p| Point3::from(p.coords * t.scale)).collect();
             if let Ok(u) = umeyama(&scaled, &dst, Some(&ww), false) {

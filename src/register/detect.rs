@@ -390,10 +390,12 @@ pub fn detect_landmarks(
         return Err(RegisterError::Invalid("the template's eye landmarks coincide".into()));
     }
     let tnormals = vertex_normals(&template.mesh, NormalWeighting::Angle);
-    // The face's forward direction: the mean normal within an IOD of the nose tip.
-    let forward = (0..tpos.len())
-        .filter(|&i| (tpos[i] - nose).norm() < iod_t)
-        .map(|i| tnormals[i])
+    // The face: the template's vertices within an IOD of the nose tip; its
+    // forward direction, their mean normal.
+    let face_region: Vec<usize> = (0..tpos.len()).filter(|&i| (tpos[i] - nose).norm() < iod_t).collect();
+    let forward = face_region
+        .iter()
+        .map(|&i| tnormals[i])
         .sum::<Vector3<f64>>()
         .try_normalize(0.0)
         .ok_or_else(|| RegisterError::Invalid("the template's face has no forward direction".into()))?;
@@ -650,7 +652,6 @@ pub fn detect_landmarks(
 
     // 4. The landmarks, and whether the scan shows them.
     let shown = options.shown_distance_iod * iod_t * pose.scale;
-    let face_region: Vec<usize> = (0..tpos.len()).filter(|&i| (tpos[i] - nose).norm() < iod_t).collect();
     let face_coverage = face_region
         .iter()
         .filter(|&&v| scan_surface.closest_point_within(&face[v], shown).is_some())

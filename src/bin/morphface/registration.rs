@@ -185,7 +185,7 @@ pub(crate) enum Output {
 
 /// A warning on standard error when a detection found too little of a face
 /// for its pose and landmarks to be more than a guess.
-pub fn warn_if_uncertain(d: &morphface::register::detect::Detection, scan: &std::path::Path) {
+pub(crate) fn warn_if_uncertain(d: &morphface::register::detect::Detection, scan: &std::path::Path) {
     if d.uncertain {
         eprintln!(
             "warning: {} shows {:.0} % of the face (a scan of the back or top of a head?): its pose and landmarks \
