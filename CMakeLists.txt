@@ -35,6 +35,30 @@ set(MORPHFACE_STATIC "${_out}/${CMAKE_STATIC_LIBRARY_PREFIX}morphface${CMAKE_STA
 # which the scan resampling compiles in.
 set(MORPHFACE_STATIC_DEPS Threads::Threads dl m rt util stdc++)
 
+# BFM 2017 / statismo HDF5 files (mf_model_load of a `.h5`): `bundled`
+# compiles the HDF5 sources hdf5-metno-src ships into the library (cargo
+# feature hdf5-static; nothing to install, about 3 minutes once), `system`
+# links the system's HDF5 (cargo feature hdf5; Debian: libhdf5-dev), `off`
+# leaves HDF5 out.
+set(MORPHFACE_HDF5 bundled CACHE STRING "HDF5 for BFM 2017 files: bundled, system or off")
+set_property(CACHE MORPHFACE_HDF5 PROPERTY STRINGS bundled system off)
+if(MORPHFACE_HDF5 STREQUAL "bundled")
+  set(_cargo_features --features hdf5-static)
+elseif(MORPHFACE_HDF5 STREQUAL "system")
+  set(_cargo_features --features hdf5)
+  find_package(HDF5 REQUIRED COMPONENTS C)
+  list(APPEND MORPHFACE_STATIC_DEPS ${HDF5_C_LIBRARIES})
+elseif(MORPHFACE_HDF5 STREQUAL "off")
+  set(_cargo_features "")
+else()
+  message(FATAL_ERROR "MORPHFACE_HDF5 is '${MORPHFACE_HDF5}'; expected bundled, system or off")
+endif()
+# The installed package's and pkg-config's view of the same list.
+set(MORPHFACE_STATIC_DEPS_CONFIG "${MORPHFACE_STATIC_DEPS}")
+list(TRANSFORM MORPHFACE_STATIC_DEPS REPLACE "^Threads::Threads$" "pthread" OUTPUT_VARIABLE _pc_deps)
+list(TRANSFORM _pc_deps REPLACE "^([^/].*)$" "-l\\1")
+string(JOIN " " MORPHFACE_PC_LIBS_PRIVATE ${_pc_deps})
+
 # The shared library's SONAME follows the C ABI version (src/ffi/version.rs),
 # so that consumers record the ABI name, not the development symlink.
 set(_soname_flags "")
@@ -45,7 +69,7 @@ endif()
 add_custom_target(morphface_cargo ALL
   # --no-default-features: the library alone, without the CLI's crates. The C
   # libraries are crate types of this build only (Cargo.toml lists the rlib).
-  COMMAND "${CARGO}" rustc --locked --lib --crate-type cdylib,staticlib --no-default-features
+  COMMAND "${CARGO}" rustc --locked --lib --crate-type cdylib,staticlib --no-default-features ${_cargo_features}
           --profile ${MORPHFACE_CARGO_PROFILE}
           --manifest-path "${CMAKE_CURRENT_SOURCE_DIR}/Cargo.toml"
           --target-dir "${MORPHFACE_CARGO_TARGET_DIR}"

@@ -140,6 +140,21 @@ TEST(Model, BuildSaveLoadAndReconstruct) {
     EXPECT_LT(worst, 1e-4);
     EXPECT_EQ(back.info().landmarks, 3u);
 
+    // The same model through BFM 2017 / statismo HDF5, picked by the extension
+    // (HDF5 is compiled into the library by default).
+    const auto h5 = temp_path("model.h5");
+    built.save(h5);
+    const auto from_h5 = morphface::Model::load(h5);
+    std::filesystem::remove(h5);
+    EXPECT_EQ(from_h5.info().identity_components, 9u);
+    EXPECT_EQ(from_h5.info().expression_components, 20u);
+    EXPECT_EQ(from_h5.info().landmarks, 3u);
+    const auto r = from_h5.instance(c).vertices();
+    double worst_h5 = 0;
+    for (std::size_t v = 0; v < p.size(); ++v) worst_h5 = std::max(worst_h5, support::max_abs_diff(p[v], r[v]));
+    std::printf("  BFM 2017 .h5 through mf_model_save / mf_model_load: largest difference %.2e cm\n", worst_h5);
+    EXPECT_LT(worst_h5, 1e-4);
+
     // Reconstruction keeps the observed side and fills the hidden one.
     const auto& face = meshes[4];
     const auto v = face.vertices();
@@ -175,6 +190,15 @@ TEST(Model, BadInputGetsStatusAndMessage) {
     std::fclose(f);
     EXPECT_EQ(mf_model_load(garbage.c_str(), &m), MF_ERROR_PARSE);
     std::filesystem::remove(garbage);
+    EXPECT_EQ(mf_model_load("/nonexistent/model.h5", &m), MF_ERROR_IO);
+    const auto garbage_h5 = temp_path("garbage.h5");
+    f = std::fopen(garbage_h5.c_str(), "wb");
+    std::fputs("not an HDF5 file", f);
+    std::fclose(f);
+    EXPECT_EQ(mf_model_load(garbage_h5.c_str(), &m), MF_ERROR_PARSE);
+    EXPECT_NE(std::string(mf_last_error_message()).find("garbage.h5"), std::string::npos);
+    std::filesystem::remove(garbage_h5);
+    EXPECT_EQ(m, nullptr);
     const auto model = morphface::Model::import_ict(kIct);
     mf_fit_options options;
     mf_fit_options_init(&options, sizeof options);

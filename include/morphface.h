@@ -1182,8 +1182,11 @@ mf_status mf_model_build(const struct mf_mesh *const *meshes,
 mf_status mf_model_set_landmarks(struct mf_model *model, const uint32_t *vertices, size_t count);
 
 /**
- * Loads a native model file (`.npz`, see the Rust documentation of
- * `model::morphable`); a file from a newer format version gives
+ * Loads a model file: `.h5` / `.hdf5` as BFM 2017 / statismo (the Basel
+ * layout, with or without an expression group; a library built without
+ * its `hdf5` feature gives `MF_ERROR_INVALID_ARGUMENT` naming it), any other
+ * name as the native `.npz` (see the Rust documentation of
+ * `model::morphable`), where a newer format version gives
  * `MF_ERROR_UNSUPPORTED`.
  *
  * # Safety
@@ -1202,7 +1205,10 @@ mf_status mf_model_load(const char *path, struct mf_model **out);
 mf_status mf_model_import_ict(const char *path, double expression_sd, struct mf_model **out);
 
 /**
- * Saves the model in the native format (atomically).
+ * Saves the model (atomically) in the format the name's extension picks:
+ * `.h5` / `.hdf5` as BFM 2017 / statismo (read by eos, Scalismo and the
+ * Basel tools; needs the `hdf5` feature, like `mf_model_load`), any other
+ * name in the native `.npz` format.
  *
  * # Safety
  * `model` valid; `path` NUL-terminated.

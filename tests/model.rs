@@ -737,3 +737,39 @@ fn built_in_model_makes_the_full_models_faces() {
     assert!(worst < 0.005, "largest difference {worst} cm");
     assert!(worst > 0.0, "16-bit modes: not bit-identical");
 }
+
+/// BFM 2017 files through the extension-dispatching entry points (HDF5 is
+/// compiled into every default build), on the bundled model alone.
+#[cfg(feature = "hdf5")]
+#[test]
+fn bfm2017_files_open_and_save_by_their_extension() {
+    let model = MorphableModel::from_ict(&IctModel::built_in().unwrap(), 0.5).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let h5 = dir.path().join("model.H5");
+    model.save_as(&h5).unwrap();
+    assert!(
+        morphface::io::npz::read_array(&h5, "mean").is_err(),
+        "written as HDF5, not .npz"
+    );
+    let back = MorphableModel::open(&h5).unwrap();
+    assert_eq!(back.triangles, model.triangles);
+    assert_eq!(back.landmarks, model.landmarks);
+    assert_eq!(back.expression_labels, model.expression_labels);
+    let c = model.random_coefficients(3);
+    let (a, b) = (model.instance(&c).unwrap(), back.instance(&c).unwrap());
+    let worst = a.iter().zip(&b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max);
+    println!("save_as/open through BFM 2017: largest vertex difference {worst:.2e} cm (f32 storage)");
+    assert!(worst < 1e-4, "{worst}");
+    // The same file is a registration prior.
+    let prior = morphface::model::prior::ShapePrior::load_any(&h5).unwrap();
+    assert_eq!(prior.mean.len(), model.vertex_count());
+    // Any other name is the native format.
+    let npz = dir.path().join("model.npz");
+    model.save_as(&npz).unwrap();
+    assert_eq!(MorphableModel::open(&npz).unwrap().vertex_count(), model.vertex_count());
+    // Not an HDF5 file: an error naming it, no panic.
+    let fake = dir.path().join("fake.h5");
+    std::fs::write(&fake, b"not an HDF5 file").unwrap();
+    let err = MorphableModel::open(&fake).unwrap_err().to_string();
+    assert!(err.contains("fake.h5"), "{err}");
+}

@@ -430,18 +430,20 @@ fn coefficients(
 
 #[pymethods]
 impl Model {
-    /// A native `.npz` model (or BFM 2017 / statismo `.h5` in builds with HDF5).
+    /// A native `.npz` model, or a BFM 2017 / statismo `.h5` / `.hdf5` file.
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Model> {
-        let m = py.detach(|| MorphableModel::load(&path));
+        let m = py.detach(|| MorphableModel::open(&path));
         Ok(Model {
             inner: Arc::new(check(py, m)?),
         })
     }
 
+    /// Writes the model: `.h5` / `.hdf5` as BFM 2017 / statismo (eos,
+    /// Scalismo and h5py read it), any other name in the native `.npz` format.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let m = self.inner.clone();
-        let r = py.detach(|| m.save(&path));
+        let r = py.detach(|| m.save_as(&path));
         check(py, r)
     }
 

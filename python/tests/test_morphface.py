@@ -181,6 +181,13 @@ def test_model_build_sample_fit_reconstruct(tmp_path):
     model.save(tmp_path / "m.npz")
     again = morphface.Model.load(tmp_path / "m.npz")
     assert np.array_equal(again.identity_sd, model.identity_sd)
+    # BFM 2017 / statismo, by the extension (HDF5 is compiled into the wheel).
+    model.save(tmp_path / "m.h5")
+    assert (tmp_path / "m.h5").read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"
+    from_h5 = morphface.Model.load(tmp_path / "m.h5")
+    assert np.allclose(from_h5.identity_sd, model.identity_sd, rtol=1e-6)
+    assert np.allclose(from_h5.sample(identity=[1.0, -0.5]).vertices, model.sample(identity=[1.0, -0.5]).vertices,
+                       atol=1e-5)
     face = model.sample(identity=[1.0, -0.5], expression=[0.5])
     fit = model.fit(face)
     assert np.allclose(fit.identity, [1.0, -0.5], atol=1e-6) and np.allclose(fit.expression, [0.5, 0.0], atol=1e-6)

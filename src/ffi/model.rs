@@ -242,8 +242,11 @@ pub unsafe extern "C" fn mf_model_set_landmarks(model: *mut mf_model, vertices: 
     })
 }
 
-/// Loads a native model file (`.npz`, see the Rust documentation of
-/// `model::morphable`); a file from a newer format version gives
+/// Loads a model file: `.h5` / `.hdf5` as BFM 2017 / statismo (the Basel
+/// layout, with or without an expression group; a library built without
+/// its `hdf5` feature gives `MF_ERROR_INVALID_ARGUMENT` naming it), any other
+/// name as the native `.npz` (see the Rust documentation of
+/// `model::morphable`), where a newer format version gives
 /// `MF_ERROR_UNSUPPORTED`.
 ///
 /// # Safety
@@ -256,7 +259,7 @@ pub unsafe extern "C" fn mf_model_load(path: *const c_char, out: *mut *mut mf_mo
         give(
             out,
             mf_model {
-                model: MorphableModel::load(p)?,
+                model: MorphableModel::open(p)?,
             },
         )
     })
@@ -287,7 +290,10 @@ pub unsafe extern "C" fn mf_model_import_ict(
     })
 }
 
-/// Saves the model in the native format (atomically).
+/// Saves the model (atomically) in the format the name's extension picks:
+/// `.h5` / `.hdf5` as BFM 2017 / statismo (read by eos, Scalismo and the
+/// Basel tools; needs the `hdf5` feature, like `mf_model_load`), any other
+/// name in the native `.npz` format.
 ///
 /// # Safety
 /// `model` valid; `path` NUL-terminated.
@@ -296,7 +302,7 @@ pub unsafe extern "C" fn mf_model_save(model: *const mf_model, path: *const c_ch
     boundary(|| {
         let m = unsafe { borrow(model, "model") }?;
         let p = unsafe { c_path(path, "path") }?;
-        m.model.save(p)?;
+        m.model.save_as(p)?;
         Ok(())
     })
 }

@@ -208,6 +208,14 @@ pub fn import_bfm2017(path: impl AsRef<Path>) -> Result<MorphableModel, ModelErr
     };
     let bad =
         |what: &str, m: String| ModelError::Io(IoError::malformed("HDF5", format!("{}:{what}", path.display()), m));
+    // A missing or unreadable file is an OS error, as for every other format
+    // (HDF5's own message would call it malformed).
+    std::fs::File::open(path).map_err(|source| {
+        ModelError::Io(IoError::Os {
+            path: path.to_path_buf(),
+            source,
+        })
+    })?;
     let file = h5::File::open(path).map_err(err("open"))?;
     let read_subspace = |name: &str| -> Result<Subspace, ModelError> {
         let ds = |key: &str| {

@@ -432,6 +432,35 @@ impl MorphableModel {
         Ok(())
     }
 
+    /// Writes the model in the format its extension names: `.h5` / `.hdf5`
+    /// as BFM 2017 / statismo ([`super::hdf5::export_bfm2017`]), anything
+    /// else in the native format ([`MorphableModel::save`]); atomically either way.
+    pub fn save_as(&self, path: impl AsRef<Path>) -> Result<(), ModelError> {
+        let path = path.as_ref();
+        if is_hdf5_path(path) {
+            #[cfg(feature = "hdf5")]
+            return super::hdf5::export_bfm2017(self, path);
+            #[cfg(not(feature = "hdf5"))]
+            return Err(no_hdf5(path));
+        }
+        self.save(path)
+    }
+
+    /// Reads any model file the library knows by its extension: `.h5` /
+    /// `.hdf5` as BFM 2017 / statismo ([`super::hdf5::import_bfm2017`]; an
+    /// error naming the missing feature in builds without `hdf5`), anything
+    /// else as the native format ([`MorphableModel::load`]).
+    pub fn open(path: impl AsRef<Path>) -> Result<MorphableModel, ModelError> {
+        let path = path.as_ref();
+        if is_hdf5_path(path) {
+            #[cfg(feature = "hdf5")]
+            return super::hdf5::import_bfm2017(path);
+            #[cfg(not(feature = "hdf5"))]
+            return Err(no_hdf5(path));
+        }
+        MorphableModel::load(path)
+    }
+
     /// Reads a native model file (see the module documentation).
     pub fn load(path: impl AsRef<Path>) -> Result<MorphableModel, ModelError> {
         let path = path.as_ref();
@@ -521,4 +550,18 @@ pub(crate) fn to_points(x: &[f64]) -> Vec<Point3<f64>> {
 /// Points as `[x0, y0, z0, x1, ...]`.
 pub(crate) fn to_coordinates(p: &[Point3<f64>]) -> Vec<f64> {
     p.iter().flat_map(|q| [q.x, q.y, q.z]).collect()
+}
+
+/// `.h5` / `.hdf5`: the BFM 2017 / statismo format.
+fn is_hdf5_path(path: &Path) -> bool {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    ext.eq_ignore_ascii_case("h5") || ext.eq_ignore_ascii_case("hdf5")
+}
+
+#[cfg(not(feature = "hdf5"))]
+fn no_hdf5(path: &Path) -> ModelError {
+    ModelError::Invalid(format!(
+        "{}: BFM 2017 / HDF5 files need morphface built with its hdf5 feature (on by default)",
+        path.display()
+    ))
 }

@@ -101,24 +101,11 @@ impl ShapePrior {
     /// or (with the `hdf5` feature) a BFM 2017 / statismo `.h5`.
     pub fn load_any(path: impl AsRef<Path>) -> Result<ShapePrior, super::ModelError> {
         let path = path.as_ref();
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .unwrap_or("")
-            .to_ascii_lowercase();
-        if ext == "h5" || ext == "hdf5" {
-            #[cfg(feature = "hdf5")]
-            return Ok(Self::from_model(&super::hdf5::import_bfm2017(path)?));
-            #[cfg(not(feature = "hdf5"))]
-            return Err(super::ModelError::Invalid(format!(
-                "{}: BFM 2017 / HDF5 files need morphface built with the hdf5 feature",
-                path.display()
-            )));
-        }
-        if crate::io::npz::read_array(path, "identity_scale").is_ok() {
+        let is_prior = crate::io::npz::read_array(path, "identity_scale").is_ok();
+        if is_prior {
             return Ok(Self::load(path)?);
         }
-        Ok(Self::from_model(&MorphableModel::load(path)?))
+        Ok(Self::from_model(&MorphableModel::open(path)?))
     }
 
     /// The prior compiled into the library (see the module documentation).

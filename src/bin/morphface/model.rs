@@ -123,7 +123,7 @@ pub(crate) struct FitReport<'a> {
 
 pub(crate) fn fit(a: FitRequest) -> Result<()> {
     let t = std::time::Instant::now();
-    let model = MorphableModel::load(a.model).map_err(|e| e.to_string())?;
+    let model = MorphableModel::open(a.model).map_err(|e| e.to_string())?;
     let mesh = load(a.mesh)?;
     if mesh.vertex_count() != model.vertex_count() {
         return Err(format!(
@@ -216,4 +216,4 @@ pub(crate) fn fit(a: FitRequest) -> Result<()> {
 }
 
 #[cfg(not(feature = "hdf5"))]
-pub(crate) const NO_HDF5: &str = "this morphface was built without HDF5 support; rebuild with `cargo build --release --features hdf5` (needs libhdf5-dev)";
+pub(crate) const NO_HDF5: &str = "this morphface was built without HDF5 support; rebuild with the default features (HDF5 compiled in) or `--features hdf5` (the system libhdf5-dev)";

@@ -41,7 +41,7 @@ pub fn animate(model_path: &Path, face: &Path, expression: &Path, frames: usize,
     if !(2..=10_000).contains(&frames) {
         return Err(format!("--frames must be in 2..=10000, got {frames}"));
     }
-    let model = MorphableModel::load(model_path).map_err(|e| e.to_string())?;
+    let model = MorphableModel::open(model_path).map_err(|e| e.to_string())?;
     let options = FitOptions {
         rigid: true,
         ..FitOptions::default()

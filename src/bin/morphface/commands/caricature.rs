@@ -43,7 +43,7 @@ pub fn caricature(model_path: &Path, mesh_path: &Path, factor: f64, out: &Path) 
     if !factor.is_finite() {
         return Err(format!("--factor must be finite, got {factor}"));
     }
-    let model = MorphableModel::load(model_path).map_err(|e| e.to_string())?;
+    let model = MorphableModel::open(model_path).map_err(|e| e.to_string())?;
     let mesh = load(mesh_path)?;
     let fit = fit_mesh(
         &model,

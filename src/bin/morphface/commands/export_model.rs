@@ -26,7 +26,7 @@ impl ExportModelArgs {
 }
 
 pub fn export(model: &Path, format: &str, out: &Path) -> Result<Value> {
-    let m = MorphableModel::load(model).map_err(|e| e.to_string())?;
+    let m = MorphableModel::open(model).map_err(|e| e.to_string())?;
     match format {
         "bfm2017-h5" => export_h5(&m, out),
         "npz" => m.save(out).map_err(|e| e.to_string()),

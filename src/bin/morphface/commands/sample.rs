@@ -43,7 +43,7 @@ pub fn sample(model_path: &Path, out: &Path, count: usize, spread: f64, neutral:
     if !(spread.is_finite() && spread >= 0.0) || count == 0 || count > 100_000 {
         return Err("--count must be in 1..=100000 and --spread finite and non-negative".into());
     }
-    let model = MorphableModel::load(model_path).map_err(|e| e.to_string())?;
+    let model = MorphableModel::open(model_path).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut files = Vec::with_capacity(count);
     for i in 0..count {
