@@ -17,7 +17,7 @@ find_package(OpenMesh CONFIG REQUIRED)  # CONFIG: CGAL puts its own FindOpenMesh
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenCV REQUIRED COMPONENTS core)
 # common kdtree search registration keep VTK off the link line.
-find_package(PCL 1.10 REQUIRED COMPONENTS common kdtree search registration)
+find_package(PCL 1.10 REQUIRED COMPONENTS common io kdtree search registration)
 
 # AddressSanitizer + UndefinedBehaviorSanitizer for the tests (the Rust
 # library itself is not instrumented; its allocations go through malloc, so

@@ -5,11 +5,17 @@
 #include <opencv2/core.hpp>
 #include <pcl/PolygonMesh.h>
 #include <pcl/point_cloud.h>
+#include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
 
 #include "test_support.hpp"
 
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
 
 namespace {
 
@@ -59,6 +65,79 @@ TEST(Adapters, PclPolygonMeshRoundTrip) {
     pcl::Vertices quad;
     quad.vertices = {0, 1, 2, 3};
     EXPECT_EQ(morphface::from_pcl(c, {quad}).triangle_count(), 2u);
+}
+
+TEST(Adapters, PclCloudsWithoutPolygonsAreTriangulated) {
+    // Unorganised: the template's vertices alone (dense on the face, sparse
+    // on the scalp). Nearly all come back in triangles covering its surface.
+    auto ref = morphface::Mesh::load(kTemplate);
+    pcl::PointCloud<pcl::PointXYZ> cloud;
+    morphface::to_pcl(ref, cloud);
+    const auto mesh = morphface::from_pcl_cloud(cloud);
+    ASSERT_EQ(mesh.vertex_count(), ref.vertex_count());
+    std::vector<bool> used(mesh.vertex_count(), false);
+    for (const auto& t : mesh.triangles())
+        for (auto v : t) used[v] = true;
+    const auto n_used = std::count(used.begin(), used.end(), true);
+    const auto sum = [](const std::vector<double>& a) { return std::accumulate(a.begin(), a.end(), 0.0); };
+    const double area = sum(mesh.face_areas()), ref_area = sum(ref.face_areas());
+    std::printf("  unorganised PointXYZ cloud of the template: %ld of %zu points in %zu triangles, area %.3f of the mesh's\n",
+                static_cast<long>(n_used), used.size(), mesh.triangle_count(), area / ref_area);
+    EXPECT_GT(n_used, 0.97 * used.size());
+    // Above 1: without faces nothing says the eye and mouth openings are holes.
+    EXPECT_GT(area, 0.95 * ref_area);
+    EXPECT_LT(area, 1.1 * ref_area);
+
+    // Organised: a 64 x 48 depth image of a ball before a wall, NaN outside
+    // a disc. No triangle joins the ball to the wall; all face the sensor.
+    pcl::PointCloud<pcl::PointXYZ> image(64, 48);
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (std::uint32_t r = 0; r < image.height; ++r)
+        for (std::uint32_t c = 0; c < image.width; ++c) {
+            const float x = 2.0f * c / (image.width - 1) - 1.0f, y = 2.0f * r / (image.height - 1) - 1.0f;
+            const float rr = x * x + y * y;
+            const float z = rr < 0.36f ? 5.0f - std::sqrt(0.36f - rr) : 8.0f;
+            image.at(c, r) = rr > 1.0f ? pcl::PointXYZ(nan, nan, nan) : pcl::PointXYZ(x * z / 4, y * z / 4, z);
+        }
+    ASSERT_TRUE(image.isOrganized());
+    const auto grid = morphface::from_pcl_cloud(image);
+    const auto v = grid.vertices();
+    std::size_t mixed = 0, away = 0;
+    for (const auto& t : grid.triangles()) {
+        int on_wall = 0;
+        for (auto i : t) on_wall += v[i][2] == 8.0;
+        mixed += on_wall != 0 && on_wall != 3;
+        const auto &a = v[t[0]], &b = v[t[1]], &c = v[t[2]];
+        const double n[3] = {(b[1] - a[1]) * (c[2] - a[2]) - (b[2] - a[2]) * (c[1] - a[1]),
+                             (b[2] - a[2]) * (c[0] - a[0]) - (b[0] - a[0]) * (c[2] - a[2]),
+                             (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])};
+        away += n[0] * a[0] + n[1] * a[1] + n[2] * a[2] > 0;  // the sensor is at the origin
+    }
+    EXPECT_GT(grid.triangle_count(), 3000u);
+    EXPECT_EQ(mixed, 0u) << "triangles across the depth step";
+    EXPECT_EQ(away, 0u) << "triangles facing away from the sensor";
+    // The same cloud written by PCL (binary and ASCII PCD) and read back by
+    // the library gives the same triangles.
+    for (const bool binary : {true, false}) {
+        const auto path = std::string(::testing::TempDir()) + (binary ? "image_binary.pcd" : "image_ascii.pcd");
+        ASSERT_EQ(binary ? pcl::io::savePCDFileBinary(path, image) : pcl::io::savePCDFileASCII(path, image), 0);
+        const auto read = morphface::Mesh::load_scan(path);
+        EXPECT_EQ(read.vertex_count(), grid.vertex_count());
+        if (binary)
+            EXPECT_EQ(read.triangles(), grid.triangles());
+        else  // PCL's ASCII keeps 8 digits, so near-ties of a cell's diagonals may split the other way
+            EXPECT_NEAR(static_cast<double>(read.triangle_count()), static_cast<double>(grid.triangle_count()),
+                        0.005 * grid.triangle_count());
+        std::remove(path.c_str());
+    }
+    // A grid that does not match the count is refused with a message.
+    mf_mesh* h = nullptr;
+    const mf_points_view none{nullptr, 0, 0, 0, MF_SCALAR_FLOAT32};
+    EXPECT_EQ(mf_mesh_from_cloud(morphface::points_view(image), none, 10, 10, nullptr, 0.0, &h),
+              MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(mf_last_error_message()).find("10 x 10"), std::string::npos);
+    EXPECT_EQ(mf_mesh_from_cloud(morphface::points_view(image), none, 0, 0, nullptr, 0.5, &h), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_EQ(h, nullptr);
 }
 
 TEST(Adapters, OpenCvMatricesIncludingPaddedRows) {

@@ -891,6 +891,39 @@ mf_status mf_mesh_create(struct mf_points_view vertices,
                          struct mf_mesh **out);
 
 /**
+ * Creates a mesh from a point cloud (a scan without triangles), so that it
+ * registers like any scan: an organised cloud (`width * height ==
+ * points.count`, row-major, NaN where a pixel has no depth, as PCL's
+ * organised clouds) is triangulated on its grid, dropping triangles across
+ * depth discontinuities; an unorganised one (`width == height == 0`) by a
+ * Delaunay triangulation of its projection about its centroid, dropping gaps
+ * and folds (the Rust documentation of `mesh::cloud` has the details).
+ * The mesh keeps every point, in order (points in no triangle and NaN ones
+ * stay as unreferenced vertices: `mf_mesh_repair` drops them).
+ * - `normals`: per-point normals (count 0: none), kept as vertex normals;
+ * - `viewpoint`: the sensor position (3 doubles, the cloud's frame), or NULL
+ *   (the origin, PCL's convention); organised triangles face it;
+ * - `max_edge_ratio`: an edge longer than this many typical point spacings
+ *   bridges a gap (0: the default, 4).
+ *
+ * `MF_ERROR_INVALID_ARGUMENT` for a grid that does not match the count, a
+ * normals view of another count or a ratio not above 1;
+ * `MF_ERROR_INVALID_MESH` for fewer than 3 finite points or nothing
+ * triangulable. `*out` owns a new handle on success.
+ *
+ * # Safety
+ * The views must describe readable memory as documented in
+ * `mf_points_view`; `viewpoint` NULL or 3 readable doubles.
+ */
+mf_status mf_mesh_from_cloud(struct mf_points_view points,
+                             struct mf_points_view normals,
+                             size_t width,
+                             size_t height,
+                             const double *viewpoint,
+                             double max_edge_ratio,
+                             struct mf_mesh **out);
+
+/**
  * Frees a mesh. NULL is accepted and ignored.
  *
  * # Safety
@@ -917,6 +950,19 @@ mf_status mf_mesh_clone(const struct mf_mesh *mesh, struct mf_mesh **out);
  * `path` must be a NUL-terminated string.
  */
 mf_status mf_mesh_load(const char *path, struct mf_mesh **out);
+
+/**
+ * Loads a scan whatever it is: a mesh file as `mf_mesh_load` reads it, or a
+ * point cloud (PCL's `.pcd`, ASCII or binary, organised or not; a PLY, OBJ
+ * or OFF with vertices and no faces) triangulated as `mf_mesh_from_cloud`
+ * does, with its `max_edge_ratio` (0: the default). Statuses as
+ * `mf_mesh_load`, and `MF_ERROR_INVALID_MESH` for a cloud nothing
+ * triangulates.
+ *
+ * # Safety
+ * `path` must be a NUL-terminated string.
+ */
+mf_status mf_scan_load(const char *path, double max_edge_ratio, struct mf_mesh **out);
 
 /**
  * Saves a mesh (format from the extension: .ply, .obj, .off, .stl).

@@ -130,6 +130,13 @@ public:
         check(mf_mesh_load(path.c_str(), &h));
         return Mesh(h);
     }
+    /** Loads a scan: a mesh file as load() does, or a point cloud (.pcd, or a
+     *  mesh file without faces) triangulated (mf_scan_load). */
+    static Mesh load_scan(const std::string& path, double max_edge_ratio = 0.0) {
+        mf_mesh* h = nullptr;
+        check(mf_scan_load(path.c_str(), max_edge_ratio, &h));
+        return Mesh(h);
+    }
     /** Saves by extension; flags: MF_SAVE_ASCII, MF_SAVE_FLOAT32. Atomic. */
     void save(const std::string& path, std::uint32_t flags = 0) const { check(mf_mesh_save(h_, path.c_str(), flags)); }
 

@@ -328,3 +328,50 @@ fn landmarks_are_detected_checked_and_registered_from() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--check-distance"));
 }
+
+/// A real scan as PCL holds it: James's vertices alone in a binary PCD and in
+/// a PLY without faces register as the mesh does, the command saying how it
+/// triangulated them.
+#[test]
+fn point_cloud_scans_register() {
+    let dir = tempfile::tempdir().unwrap();
+    let james = common::bundled_data_dir().join("scans/james");
+    let landmarks = james.join("james_landmarks_ibug68.txt");
+    let mesh = morphface::io::read_mesh(james.join("james.obj")).unwrap();
+    let cloud = morphface::mesh::cloud::PointCloud::new(mesh.positions.clone());
+    let pcd = dir.path().join("james.pcd");
+    morphface::io::pcd::write(&pcd, &cloud, true).unwrap();
+    let ply = dir.path().join("james_points.ply");
+    let points_only = morphface::TriMesh::new(mesh.positions.clone(), Vec::new());
+    morphface::io::write_mesh(&ply, &points_only, Default::default()).unwrap();
+    let register = |scan: &Path, out: &Path| -> serde_json::Value {
+        let o = morphface(&[
+            "register",
+            "--scan",
+            scan.to_str().unwrap(),
+            "--scan-landmarks",
+            landmarks.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{stderr}");
+        if scan.extension().unwrap() != "obj" {
+            assert!(stderr.contains("a point cloud, triangulated"), "{stderr}");
+        }
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let reference = register(&james.join("james.obj"), &dir.path().join("mesh.ply"));
+    let p2s = |r: &serde_json::Value| r["metrics"]["point_to_surface_percent_iod"].as_f64().unwrap();
+    for scan in [&pcd, &ply] {
+        let r = register(scan, &dir.path().join("from_cloud.ply"));
+        println!(
+            "{}: point-to-surface {:.3} % IOD (the mesh: {:.3} %)",
+            scan.display(),
+            p2s(&r),
+            p2s(&reference)
+        );
+        assert!(p2s(&r) < 1.2 * p2s(&reference) + 0.05, "{r}");
+    }
+}

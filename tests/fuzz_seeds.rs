@@ -88,6 +88,24 @@ fn write_fuzz_seeds() {
             std::fs::write(seeds_dir(target).join(format!("{name}.{ext}")), bytes).unwrap();
         }
         std::fs::write(seeds_dir("read_wrl").join(format!("{name}.wrl")), common::vrml_text(&p)).unwrap();
+        // The patch's vertices as PCL clouds, unorganised and as an 8-wide grid.
+        let mut cloud = morphface::mesh::cloud::PointCloud::from_mesh_vertices(&p);
+        for (ext, binary) in [("ascii.pcd", false), ("binary.pcd", true)] {
+            let file = seeds_dir("read_pcd").join(format!("{name}.{ext}"));
+            io::pcd::write(&file, &cloud, binary).unwrap();
+        }
+        let rows = cloud.positions.len() / 8;
+        cloud.positions.truncate(rows * 8);
+        cloud.normals = cloud.normals.map(|mut n| {
+            n.truncate(rows * 8);
+            n
+        });
+        cloud.colors = cloud.colors.map(|mut c| {
+            c.truncate(rows * 8);
+            c
+        });
+        cloud.grid = Some((8, rows));
+        io::pcd::write(seeds_dir("read_pcd").join(format!("{name}.grid.pcd")), &cloud, true).unwrap();
     }
     // The C API target decodes a points view and a triangles view: real
     // patches scaled into its plausible-coordinate range (a byte b is

@@ -260,3 +260,64 @@ fn real_scans_register_with_small_surface_error() {
         assert!(m.corresponded > template.mesh.vertex_count() / 2, "{scan_path}");
     }
 }
+
+/// A scan's vertices alone (a point cloud, as PCL pipelines hold scans),
+/// triangulated by `mesh::cloud`, register about as well as the scanner's
+/// mesh: one view, two views in metres, a hand with outliers. Faces from the
+/// bundled model, so that this runs on every clone.
+#[test]
+fn point_clouds_register_like_meshes() {
+    use morphface::mesh::cloud::{CloudOptions, PointCloud, triangulate};
+    use morphface::mesh::repair::{RepairOptions, repair};
+    let model = IctModel::built_in().unwrap();
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let (mut mesh_total, mut cloud_total) = (0.0, 0.0);
+    let cases: Vec<Case> = suite()
+        .into_iter()
+        .filter(|c| ["neutral-1view-mm", "happy-2view-m", "anger-hand-outliers"].contains(&c.name))
+        .collect();
+    for case in &cases {
+        let s = simulate(&model, &case.spec);
+        let cloud = PointCloud::new(s.scan.positions.clone());
+        let (mut from_cloud, report) = triangulate(&cloud, &CloudOptions::default()).unwrap();
+        repair(&mut from_cloud, &RepairOptions::default()).unwrap();
+        let error = |scan: &morphface::TriMesh| {
+            let input =
+                RegistrationInput::new(&template, scan, ScanLandmarks::Given(&s.landmarks)).with_prior(Some(&prior));
+            let r = register(input).unwrap();
+            let per_mm = case.spec.unit.per_mm();
+            let errs: Vec<f64> = (0..s.truth.len())
+                .filter(|&i| s.visible[i])
+                .map(|i| (r.mesh.positions[i] - s.truth[i]).norm() / per_mm)
+                .collect();
+            errs.iter().sum::<f64>() / errs.len() as f64
+        };
+        let (m, c) = (error(&s.scan), error(&from_cloud));
+        println!(
+            "{:<22} mesh {m:.3} mm, point cloud {c:.3} mm ({} of {} points in {} triangles, the scanner's mesh {})",
+            case.name,
+            report.points_used,
+            report.points,
+            report.triangles,
+            s.scan.triangle_count()
+        );
+        assert!(report.points_used as f64 > 0.97 * report.points as f64, "{report:?}");
+        assert!(
+            c < 1.25 * m + 0.05,
+            "{}: cloud {c:.3} mm against the mesh's {m:.3}",
+            case.name
+        );
+        mesh_total += m;
+        cloud_total += c;
+    }
+    println!(
+        "mean: mesh {:.3} mm, point cloud {:.3} mm",
+        mesh_total / 3.0,
+        cloud_total / 3.0
+    );
+    assert!(
+        cloud_total <= 1.1 * mesh_total,
+        "{cloud_total:.3} against {mesh_total:.3}"
+    );
+}

@@ -35,6 +35,21 @@ Mesh from_pcl(const pcl::PointCloud<PointT>& cloud, const std::vector<pcl::Verti
         }
     return Mesh(points_view(cloud), indices_view(tris.empty() ? nullptr : tris.data(), tris.size() / 3));
 }
+/** A mesh from a point cloud alone (mf_mesh_from_cloud), read in place: an
+ *  organised cloud (height > 1, NaN where a pixel has no depth) is
+ *  triangulated on its grid facing cloud.sensor_origin_, dropping depth
+ *  discontinuities; an unorganised one through its projection. Every point
+ *  stays a vertex, in order (NaN and isolated ones unreferenced: repair()
+ *  drops them). max_edge_ratio 0 is the default (4 point spacings). */
+template <typename PointT> Mesh from_pcl_cloud(const pcl::PointCloud<PointT>& cloud, double max_edge_ratio = 0.0) {
+    const bool organised = cloud.height > 1;
+    const double eye[3] = {cloud.sensor_origin_[0], cloud.sensor_origin_[1], cloud.sensor_origin_[2]};
+    const mf_points_view no_normals{nullptr, 0, 0, 0, MF_SCALAR_FLOAT32};
+    mf_mesh* h = nullptr;
+    check(mf_mesh_from_cloud(points_view(cloud), no_normals, organised ? cloud.width : 0, organised ? cloud.height : 0,
+                             eye, max_edge_ratio, &h));
+    return Mesh(h);
+}
 /** A mesh from a pcl::PolygonMesh (its cloud must have x, y, z fields). */
 inline Mesh from_pcl(const pcl::PolygonMesh& pm) {
     pcl::PointCloud<pcl::PointXYZ> cloud;

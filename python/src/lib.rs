@@ -229,6 +229,57 @@ impl Mesh {
         })
     }
 
+    /// Reads a scan: a mesh file as `load` does, or a point cloud (PCL's
+    /// `.pcd`, or a PLY/OBJ/OFF without faces) triangulated (see `from_cloud`).
+    #[staticmethod]
+    #[pyo3(signature = (path, max_edge_ratio=4.0))]
+    fn load_scan(py: Python<'_>, path: PathBuf, max_edge_ratio: f64) -> PyResult<Mesh> {
+        let options = morphface::mesh::cloud::CloudOptions { max_edge_ratio };
+        let mesh = py.detach(|| morphface::io::read_scan(&path, &options).map(|(m, _)| m));
+        Ok(Mesh {
+            inner: Arc::new(check(py, mesh)?),
+        })
+    }
+
+    /// A scan from a point cloud: `points` float64 (n, 3), NaN rows allowed
+    /// (pixels without depth). With `grid=(width, height)` the cloud is
+    /// organised (row-major, `width * height == n`) and triangulated on its
+    /// grid, cut where depth jumps, facing `viewpoint` (default the origin);
+    /// without, through a Delaunay triangulation of its projection about a
+    /// point inside it. Every point stays a vertex, in order.
+    #[staticmethod]
+    #[pyo3(signature = (points, grid=None, viewpoint=None, max_edge_ratio=4.0))]
+    fn from_cloud(
+        py: Python<'_>,
+        points: &Bound<'_, PyAny>,
+        grid: Option<(usize, usize)>,
+        viewpoint: Option<[f64; 3]>,
+        max_edge_ratio: f64,
+    ) -> PyResult<Mesh> {
+        use morphface::mesh::cloud::{CloudOptions, PointCloud, triangulate};
+        let positions = self::points(points, "points", true)?;
+        if let Some((w, h)) = grid
+            && w.checked_mul(h) != Some(positions.len())
+        {
+            return Err(PyValueError::new_err(format!(
+                "grid {w} x {h} needs {} points, but points has {}",
+                w.saturating_mul(h),
+                positions.len()
+            )));
+        }
+        let cloud = PointCloud {
+            positions,
+            grid,
+            viewpoint: viewpoint.map(Point3::from),
+            ..Default::default()
+        };
+        let options = CloudOptions { max_edge_ratio };
+        let mesh = py.detach(|| triangulate(&cloud, &options).map(|(m, _)| m));
+        Ok(Mesh {
+            inner: Arc::new(check(py, mesh)?),
+        })
+    }
+
     /// Writes the format of the extension (binary PLY in float64 by default).
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let mesh = self.inner.clone();

@@ -328,3 +328,22 @@ def test_four_threads_register_at_once(james, james_registered):
         assert np.array_equal(a, b)
     assert peak[0] > 1, "the GIL is released: registrations overlap"
     assert np.array_equal(sequential[0], james_registered.mesh.vertices)
+
+
+def test_point_clouds_become_scans(tmp_path, james):
+    # The scan's vertices alone: triangulated, every point kept in order.
+    cloud = morphface.Mesh.from_cloud(james.vertices)
+    assert np.array_equal(cloud.vertices, james.vertices)
+    used = np.unique(cloud.triangles)
+    assert len(used) > 0.97 * len(james.vertices)
+    # An organised depth image with holes (NaN): triangles only between valid pixels.
+    h, w = 30, 40
+    yy, xx = np.mgrid[0:h, 0:w]
+    z = 500.0 + 0.1 * xx
+    image = np.stack([xx - w / 2, yy - h / 2, z], axis=-1).reshape(-1, 3).astype(np.float64)
+    image[::7] = np.nan
+    grid = morphface.Mesh.from_cloud(image, grid=(w, h))
+    assert np.isfinite(grid.vertices[grid.triangles.ravel()]).all()
+    assert len(grid.triangles) > 1500
+    with pytest.raises(ValueError, match="40 x 31"):
+        morphface.Mesh.from_cloud(image, grid=(w, h + 1))

@@ -185,6 +185,97 @@ pub unsafe extern "C" fn mf_mesh_create(
     })
 }
 
+/// Creates a mesh from a point cloud (a scan without triangles), so that it
+/// registers like any scan: an organised cloud (`width * height ==
+/// points.count`, row-major, NaN where a pixel has no depth, as PCL's
+/// organised clouds) is triangulated on its grid, dropping triangles across
+/// depth discontinuities; an unorganised one (`width == height == 0`) by a
+/// Delaunay triangulation of its projection about its centroid, dropping gaps
+/// and folds (the Rust documentation of `mesh::cloud` has the details).
+/// The mesh keeps every point, in order (points in no triangle and NaN ones
+/// stay as unreferenced vertices: `mf_mesh_repair` drops them).
+/// - `normals`: per-point normals (count 0: none), kept as vertex normals;
+/// - `viewpoint`: the sensor position (3 doubles, the cloud's frame), or NULL
+///   (the origin, PCL's convention); organised triangles face it;
+/// - `max_edge_ratio`: an edge longer than this many typical point spacings
+///   bridges a gap (0: the default, 4).
+///
+/// `MF_ERROR_INVALID_ARGUMENT` for a grid that does not match the count, a
+/// normals view of another count or a ratio not above 1;
+/// `MF_ERROR_INVALID_MESH` for fewer than 3 finite points or nothing
+/// triangulable. `*out` owns a new handle on success.
+///
+/// # Safety
+/// The views must describe readable memory as documented in
+/// `mf_points_view`; `viewpoint` NULL or 3 readable doubles.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_mesh_from_cloud(
+    points: mf_points_view,
+    normals: mf_points_view,
+    width: usize,
+    height: usize,
+    viewpoint: *const f64,
+    max_edge_ratio: f64,
+    out: *mut *mut mf_mesh,
+) -> mf_status {
+    boundary(|| {
+        use crate::mesh::cloud::{CloudOptions, PointCloud, triangulate};
+        out_ptr(out, "out")?;
+        let positions = unsafe { read_points(&points, "points") }?;
+        let normals = if normals.count == 0 {
+            None
+        } else if normals.count != positions.len() {
+            return Err(FfiError::invalid(format!(
+                "normals has {} entries for {} points",
+                normals.count,
+                positions.len()
+            )));
+        } else {
+            Some(
+                unsafe { read_points(&normals, "normals") }?
+                    .into_iter()
+                    .map(|p| p.coords)
+                    .collect(),
+            )
+        };
+        let grid = match (width, height) {
+            (0, 0) => None,
+            (w, h) if w.checked_mul(h) == Some(positions.len()) => Some((w, h)),
+            (w, h) => {
+                return Err(FfiError::invalid(format!(
+                    "an organised cloud of {w} x {h} needs {} points, but the view has {}",
+                    w.saturating_mul(h),
+                    positions.len()
+                )));
+            }
+        };
+        let viewpoint = if viewpoint.is_null() {
+            None
+        } else {
+            // SAFETY: the caller guarantees 3 readable doubles.
+            let v = unsafe { std::slice::from_raw_parts(viewpoint, 3) };
+            Some(nalgebra::Point3::new(v[0], v[1], v[2]))
+        };
+        let options = CloudOptions {
+            max_edge_ratio: cloud_edge_ratio(max_edge_ratio)?,
+        };
+        let cloud = PointCloud {
+            positions,
+            normals,
+            colors: None,
+            grid,
+            viewpoint,
+        };
+        if let Some(v) = viewpoint
+            && !v.iter().all(|x| x.is_finite())
+        {
+            return Err(FfiError::invalid(format!("the viewpoint {v:?} is not finite")));
+        }
+        let (mesh, _) = triangulate(&cloud, &options)?;
+        give(out, mf_mesh { mesh })
+    })
+}
+
 /// Frees a mesh. NULL is accepted and ignored.
 ///
 /// # Safety
@@ -226,6 +317,42 @@ pub unsafe extern "C" fn mf_mesh_load(path: *const c_char, out: *mut *mut mf_mes
             },
         )
     })
+}
+
+/// Loads a scan whatever it is: a mesh file as `mf_mesh_load` reads it, or a
+/// point cloud (PCL's `.pcd`, ASCII or binary, organised or not; a PLY, OBJ
+/// or OFF with vertices and no faces) triangulated as `mf_mesh_from_cloud`
+/// does, with its `max_edge_ratio` (0: the default). Statuses as
+/// `mf_mesh_load`, and `MF_ERROR_INVALID_MESH` for a cloud nothing
+/// triangulates.
+///
+/// # Safety
+/// `path` must be a NUL-terminated string.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_scan_load(path: *const c_char, max_edge_ratio: f64, out: *mut *mut mf_mesh) -> mf_status {
+    boundary(|| {
+        use crate::mesh::cloud::CloudOptions;
+        out_ptr(out, "out")?;
+        let path = unsafe { c_path(path, "path") }?;
+        let options = CloudOptions {
+            max_edge_ratio: cloud_edge_ratio(max_edge_ratio)?,
+        };
+        let (mesh, _) = crate::io::read_scan(&path, &options)?;
+        give(out, mf_mesh { mesh })
+    })
+}
+
+/// `max_edge_ratio` of the C API: 0 is the default.
+fn cloud_edge_ratio(r: f64) -> Result<f64, FfiError> {
+    if r == 0.0 {
+        Ok(crate::mesh::cloud::CloudOptions::default().max_edge_ratio)
+    } else if r.is_finite() && r > 1.0 {
+        Ok(r)
+    } else {
+        Err(FfiError::invalid(format!(
+            "max_edge_ratio must be 0 (default) or a finite number above 1, got {r}"
+        )))
+    }
 }
 
 /// Saves a mesh (format from the extension: .ply, .obj, .off, .stl).

@@ -7,6 +7,11 @@
 //! | OFF (`OFF`, `COFF`, `NOFF`, `STOFF` …) | yes | yes | normals, colours, texture coordinates |
 //! | STL (ASCII and binary) | yes | yes | none (binary STL is single precision) |
 //! | VRML 2.0 `IndexedFaceSet` (`.wrl`) | yes | no | colours, texture coordinates |
+//! | PCD (PCL; ASCII, binary), point clouds only | [`read_scan`] | [`pcd::write`] | normals, colours, the organised grid, the viewpoint |
+//!
+//! [`read_scan`] reads a scan whatever it is: a mesh as [`read_mesh`] does,
+//! a point cloud (a `.pcd`, or a mesh file with vertices and no faces)
+//! triangulated by [`crate::mesh::cloud::triangulate`].
 //!
 //! Polygons are triangulated as fans from their first corner. Per-corner
 //! attributes (OBJ `vt`/`vn`, VRML `texCoordIndex`) become per-vertex
@@ -23,6 +28,7 @@ pub mod landmarks;
 pub mod npz;
 pub mod obj;
 pub mod off;
+pub mod pcd;
 pub mod ply;
 pub mod stl;
 mod text;
@@ -195,6 +201,32 @@ pub fn read_mesh_from(reader: impl BufRead, format: Format) -> Result<TriMesh, I
         .into());
     }
     Ok(mesh)
+}
+
+/// Reads a scan: a mesh file as [`read_mesh`] does, or a point cloud (`.pcd`,
+/// or a mesh file with vertices and no faces) triangulated into one with
+/// `options` (see [`crate::mesh::cloud`]; the report says what it did).
+pub fn read_scan(
+    path: impl AsRef<Path>,
+    options: &crate::mesh::cloud::CloudOptions,
+) -> Result<(TriMesh, Option<crate::mesh::cloud::CloudReport>), IoError> {
+    use crate::mesh::cloud::{PointCloud, triangulate};
+    let path = path.as_ref();
+    let is_pcd = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("pcd"));
+    let cloud = if is_pcd {
+        pcd::read(open(path)?).map_err(|e| e.in_file(path))?
+    } else {
+        let mesh = read_mesh(path)?;
+        if !mesh.triangles.is_empty() {
+            return Ok((mesh, None));
+        }
+        PointCloud::from_mesh_vertices(&mesh)
+    };
+    let (mesh, report) = triangulate(&cloud, options).map_err(|e| IoError::from(e).in_file(path))?;
+    Ok((mesh, Some(report)))
 }
 
 /// Writes a mesh, choosing the format from the file extension; atomic (see

@@ -10,6 +10,7 @@
 //!   have exactly one entry per vertex and follow the vertices through every
 //!   operation that keeps, drops or duplicates vertices.
 
+pub mod cloud;
 pub mod deformation;
 pub mod geometry;
 pub mod laplacian;

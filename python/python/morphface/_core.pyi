@@ -22,6 +22,17 @@ class Mesh:
     @staticmethod
     def load(path: PathLike) -> "Mesh":
         """PLY, OBJ, OFF, STL or VRML, by extension."""
+    @staticmethod
+    def load_scan(path: PathLike, max_edge_ratio: float = 4.0) -> "Mesh":
+        """A mesh file as load() reads it, or a point cloud (.pcd, a file without faces) triangulated."""
+    @staticmethod
+    def from_cloud(
+        points: npt.NDArray[np.float64],
+        grid: Optional[Tuple[int, int]] = None,
+        viewpoint: Optional[Sequence[float]] = None,
+        max_edge_ratio: float = 4.0,
+    ) -> "Mesh":
+        """A point cloud triangulated as a scan: organised on its (width, height) grid, else by projection."""
     def save(self, path: PathLike) -> None:
         """The format of the extension; PLY is binary float64."""
     @staticmethod

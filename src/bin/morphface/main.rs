@@ -270,3 +270,26 @@ fn read_scan_landmarks(path: &Path, count: usize) -> Result<Vec<nalgebra::Point3
 fn load(path: &Path) -> Result<TriMesh> {
     morphface::io::read_mesh(path).map_err(|e| e.to_string())
 }
+
+/// A scan: a mesh, or a point cloud (`.pcd`, a mesh file without faces)
+/// triangulated, with a line on stderr saying so.
+fn load_scan(path: &Path) -> Result<TriMesh> {
+    let options = morphface::mesh::cloud::CloudOptions::default();
+    let (mesh, report) = morphface::io::read_scan(path, &options).map_err(|e| e.to_string())?;
+    if let Some(r) = report {
+        let kind = if r.organised {
+            "an organised point cloud"
+        } else {
+            "a point cloud"
+        };
+        eprintln!(
+            "{}: {kind}, triangulated: {} triangles over {} of its {} points ({} candidate triangles dropped as gaps or folds)",
+            path.display(),
+            r.triangles,
+            r.points_used,
+            r.points,
+            r.triangles_rejected
+        );
+    }
+    Ok(mesh)
+}

@@ -1,7 +1,7 @@
 //! The registration behind `register`, `denoise` and `batch`, and the
 //! `--prior auto|none|FILE` choice that `landmarks` shares.
 
-use super::{Result, load, read_scan_landmarks};
+use super::{Result, load_scan, read_scan_landmarks};
 use morphface::io::{self, WriteOptions};
 use morphface::mesh::repair::RepairOptions;
 use serde::Serialize;
@@ -69,7 +69,7 @@ pub(crate) fn register(
         _ => Template::default_ict().map_err(|e| e.to_string())?,
     };
     let prior = load_prior(prior, &template)?;
-    let mut scan = load(scan_path)?;
+    let mut scan = load_scan(scan_path)?;
     let repair = morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
     let given = match scan_landmarks {
         Some(path) => Some(read_scan_landmarks(path, template.landmarks.len())?),

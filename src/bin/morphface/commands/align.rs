@@ -1,6 +1,6 @@
 //! `morphface align`.
 
-use crate::{Result, load, read_scan_landmarks};
+use crate::{Result, load_scan, read_scan_landmarks};
 use morphface::io::{self, WriteOptions};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -29,7 +29,7 @@ impl AlignArgs {
 
 fn align_command(scan_path: &Path, landmarks_path: &Path, out: &Path, json: bool) -> Result<()> {
     let template = morphface::register::Template::default_ict().map_err(|e| e.to_string())?;
-    let mut scan = load(scan_path)?;
+    let mut scan = load_scan(scan_path)?;
     let points = read_scan_landmarks(landmarks_path, template.landmarks.len())?;
     let template_points = template.landmark_points(&template.mesh.positions);
     let a = morphface::rigid::align_landmarks_robust(&points, &template_points, true)
