@@ -272,11 +272,11 @@ fn load(path: &Path) -> Result<TriMesh> {
 }
 
 /// A scan: a mesh, or a point cloud (`.pcd`, a mesh file without faces)
-/// triangulated, with a line on stderr saying so.
-fn load_scan(path: &Path) -> Result<TriMesh> {
+/// triangulated, with a line on stderr saying so unless `quiet`.
+fn load_scan(path: &Path, quiet: bool) -> Result<TriMesh> {
     let options = morphface::mesh::cloud::CloudOptions::default();
     let (mesh, report) = morphface::io::read_scan(path, &options).map_err(|e| e.to_string())?;
-    if let Some(r) = report {
+    if let Some(r) = report.filter(|_| !quiet) {
         let kind = if r.organised {
             "an organised point cloud"
         } else {

@@ -69,7 +69,7 @@ pub(crate) fn register(
         _ => Template::default_ict().map_err(|e| e.to_string())?,
     };
     let prior = load_prior(prior, &template)?;
-    let mut scan = load_scan(scan_path)?;
+    let mut scan = load_scan(scan_path, matches!(output, Output::Quiet))?;
     let repair = morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
     let given = match scan_landmarks {
         Some(path) => Some(read_scan_landmarks(path, template.landmarks.len())?),

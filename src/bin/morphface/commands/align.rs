@@ -29,7 +29,7 @@ impl AlignArgs {
 
 fn align_command(scan_path: &Path, landmarks_path: &Path, out: &Path, json: bool) -> Result<()> {
     let template = morphface::register::Template::default_ict().map_err(|e| e.to_string())?;
-    let mut scan = load_scan(scan_path)?;
+    let mut scan = load_scan(scan_path, false)?;
     let points = read_scan_landmarks(landmarks_path, template.landmarks.len())?;
     let template_points = template.landmark_points(&template.mesh.positions);
     let a = morphface::rigid::align_landmarks_robust(&points, &template_points, true)

@@ -58,7 +58,7 @@ fn landmarks_command(
     let checked = check
         .map(|path| read_scan_landmarks(path, template.landmarks.len()))
         .transpose()?;
-    let mut scan = load_scan(scan_path)?;
+    let mut scan = load_scan(scan_path, false)?;
     morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
     let d = detect_landmarks(&template, prior.as_ref(), &scan, &DetectionOptions::default())
         .map_err(|e| format!("landmark detection failed: {e}"))?;
