@@ -552,6 +552,25 @@ mod tests {
     }
 
     #[test]
+    fn duplicate_points_are_triangulated_once() {
+        // A merged scan repeats points: one copy of each ends up in triangles.
+        let mut positions: Vec<Point3<f64>> = (0..400)
+            .map(|k| {
+                Point3::new(
+                    (k % 20) as f64,
+                    (k / 20) as f64,
+                    0.01 * ((k % 20) as f64 - 10.0).powi(2),
+                )
+            })
+            .collect();
+        positions.extend(positions.clone());
+        let (mesh, report) = triangulate(&PointCloud::new(positions), &CloudOptions::default()).unwrap();
+        assert!(report.points_used >= 390 && report.points_used <= 400, "{report:?}");
+        assert!(mesh.triangles.len() > 600);
+        assert!(mesh.validate().is_ok());
+    }
+
+    #[test]
     fn bad_clouds_are_refused() {
         let nan = Point3::new(f64::NAN, 0.0, 0.0);
         let few = PointCloud::new(vec![Point3::origin(), nan, Point3::new(1.0, 0.0, 0.0)]);
