@@ -189,9 +189,10 @@ pub unsafe extern "C" fn mf_mesh_create(
 /// registers like any scan: an organised cloud (`width * height ==
 /// points.count`, row-major, NaN where a pixel has no depth, as PCL's
 /// organised clouds) is triangulated on its grid, dropping triangles across
-/// depth discontinuities; an unorganised one (`width == height == 0`) by a
-/// Delaunay triangulation of its projection about its centroid, dropping gaps
-/// and folds (the Rust documentation of `mesh::cloud` has the details).
+/// depth discontinuities; an unorganised one (`width == height == 0`, or a
+/// grid one pixel high, PCL's convention) by a Delaunay triangulation of its
+/// projection about a point inside it, dropping gaps and folds (the Rust
+/// documentation of `mesh::cloud` has the details).
 /// The mesh keeps every point, in order (points in no triangle and NaN ones
 /// stay as unreferenced vertices: `mf_mesh_repair` drops them).
 /// - `normals`: per-point normals (count 0: none), kept as vertex normals;
