@@ -241,7 +241,13 @@ fn organised_triangles(
     let spacing = median(&mut ratios);
     let limit = options.max_edge_ratio * spacing;
     let short = |a: usize, b: usize| (p[a] - p[b]).norm() <= limit * 0.5 * (depth(a) + depth(b));
-    let ok = |t: [usize; 3]| short(t[0], t[1]) && short(t[1], t[2]) && short(t[2], t[0]);
+    // Repeated pixels make zero-area triangles, which no scan wants.
+    let ok = |t: [usize; 3]| {
+        short(t[0], t[1])
+            && short(t[1], t[2])
+            && short(t[2], t[0])
+            && triangle_normal(p, t.map(|v| v as u32)).norm_squared() > 0.0
+    };
     let per_row: Vec<(Vec<[u32; 3]>, usize)> = (0..h - 1)
         .into_par_iter()
         .map(|r| {
@@ -415,6 +421,7 @@ fn project_and_triangulate(
     };
     let kept: Vec<[u32; 3]> = candidates
         .into_par_iter()
+        // outward > 0 also drops zero-area triangles (points on one line).
         .filter(|&t| short(t[0], t[1]) && short(t[1], t[2]) && short(t[2], t[0]) && outward(t) > 0.0)
         .collect();
     Ok((kept, total))
@@ -583,6 +590,14 @@ mod tests {
         assert!(triangulate(&grid, &CloudOptions::default()).is_err());
         let same = PointCloud::new(vec![Point3::origin(); 5]);
         assert!(triangulate(&same, &CloudOptions::default()).is_err());
+        // An organised cloud of one repeated point: no zero-area triangles, an error.
+        let flat = PointCloud {
+            positions: vec![Point3::new(1.0, 2.0, 3.0); 16],
+            grid: Some((4, 4)),
+            ..Default::default()
+        };
+        let e = triangulate(&flat, &CloudOptions::default()).unwrap_err().to_string();
+        assert!(e.contains("no triangle"), "{e}");
         let options = CloudOptions { max_edge_ratio: 0.5 };
         assert!(triangulate(&depth_image(4, 4), &options).is_err());
     }
