@@ -31,7 +31,7 @@
 //! Triangles face the viewpoint (organised: the sensor, at the origin unless
 //! given) or away from the centroid (unorganised).
 
-use super::{MeshError, Rgba, TriMesh};
+use super::{MeshError, Rgba, TriMesh, check_attribute_length};
 use crate::spatial::PointIndex;
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
@@ -110,16 +110,8 @@ impl PointCloud {
         if n > u32::MAX as usize {
             return Err(MeshError::TooManyVertices { count: n });
         }
-        let check = |attribute: &'static str, len: Option<usize>| match len {
-            Some(len) if len != n => Err(MeshError::AttributeLength {
-                attribute,
-                len,
-                expected: n,
-            }),
-            _ => Ok(()),
-        };
-        check("normal", self.normals.as_ref().map(Vec::len))?;
-        check("colour", self.colors.as_ref().map(Vec::len))?;
+        check_attribute_length("normal", self.normals.as_ref().map(Vec::len), n)?;
+        check_attribute_length("colour", self.colors.as_ref().map(Vec::len), n)?;
         if let Some((w, h)) = self.grid
             && w.checked_mul(h) != Some(n)
         {

@@ -70,6 +70,19 @@ pub enum MeshError {
     Invalid(String),
 }
 
+/// An optional per-vertex attribute of `len` entries against `n` vertices
+/// (meshes and point clouds share the rule).
+pub(crate) fn check_attribute_length(attribute: &'static str, len: Option<usize>, n: usize) -> Result<(), MeshError> {
+    match len {
+        Some(len) if len != n => Err(MeshError::AttributeLength {
+            attribute,
+            len,
+            expected: n,
+        }),
+        _ => Ok(()),
+    }
+}
+
 impl TriMesh {
     /// A mesh from positions and triangles, without attributes; not validated.
     pub fn new(positions: Vec<Point3<f64>>, triangles: Vec<[u32; 3]>) -> Self {
@@ -135,17 +148,9 @@ impl TriMesh {
                 });
             }
         }
-        let check = |attribute: &'static str, len: Option<usize>| match len {
-            Some(len) if len != n => Err(MeshError::AttributeLength {
-                attribute,
-                len,
-                expected: n,
-            }),
-            _ => Ok(()),
-        };
-        check("normal", self.normals.as_ref().map(Vec::len))?;
-        check("colour", self.colors.as_ref().map(Vec::len))?;
-        check("texture coordinate", self.uvs.as_ref().map(Vec::len))?;
+        check_attribute_length("normal", self.normals.as_ref().map(Vec::len), n)?;
+        check_attribute_length("colour", self.colors.as_ref().map(Vec::len), n)?;
+        check_attribute_length("texture coordinate", self.uvs.as_ref().map(Vec::len), n)?;
         Ok(())
     }
 
