@@ -64,6 +64,17 @@ impl SpdSolver {
     /// Analyses the pattern of the symmetric matrix `a` (CSR, full or
     /// lower; sorted indices) and factorises it.
     pub fn new(a: &CsMat<f64>) -> Result<SpdSolver, SolveError> {
+        let mut s = SpdSolver::analyse(a)?;
+        s.factorise()?;
+        Ok(s)
+    }
+
+    /// Analyses the pattern of `a` (the fill-reducing ordering and the
+    /// symbolic factor) without factorising: [`refactorise`](Self::refactorise)
+    /// with a matrix of the same pattern comes next. The analysis depends
+    /// on the pattern alone, so it can run while the values are still
+    /// being computed.
+    pub fn analyse(a: &CsMat<f64>) -> Result<SpdSolver, SolveError> {
         assert_eq!(a.rows(), a.cols(), "square matrix");
         let n = a.rows();
         let (col_ptr, row_idx, lower_values) = lower_triangle(&a.to_csr());
@@ -76,7 +87,7 @@ impl SpdSolver {
         )
         .map_err(|e| SolveError::Analysis(format!("{e:?}")))?;
         let factor = vec![0.0; symbolic.len_val()];
-        let mut s = SpdSolver {
+        Ok(SpdSolver {
             n,
             col_ptr,
             row_idx,
@@ -84,9 +95,7 @@ impl SpdSolver {
             symbolic,
             factor,
             factorised: false,
-        };
-        s.factorise()?;
-        Ok(s)
+        })
     }
 
     pub fn dim(&self) -> usize {
@@ -166,30 +175,27 @@ pub fn gram_product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> faer:
 }
 
 /// `aᵀ a`, computing the lower triangle only (half the work of
-/// [`gram_product`]) and mirroring it.
-pub fn self_gram(a: faer::MatRef<'_, f64>) -> faer::Mat<f64> {
+/// [`gram_product`]) and mirroring it; in `a`'s precision, returned in f64
+/// (an f32 `a` halves the time where the products feed a regularised
+/// solve that f32's 1e-7 relative rounding does not disturb).
+pub fn self_gram<T: faer::traits::ComplexField + Copy + Into<f64>>(a: faer::MatRef<'_, T>) -> faer::Mat<f64> {
     use faer::linalg::matmul::triangular::BlockStructure;
     let k = a.ncols();
-    let mut out = faer::Mat::<f64>::zeros(k, k);
+    let mut lower = faer::Mat::<T>::zeros(k, k);
     crate::parallel::install(|| {
         faer::linalg::matmul::triangular::matmul(
-            out.as_mut(),
+            lower.as_mut(),
             BlockStructure::TriangularLower,
             faer::Accum::Replace,
             a.transpose(),
             BlockStructure::Rectangular,
             a,
             BlockStructure::Rectangular,
-            1.0,
+            T::one_impl(),
             dense_par(),
         )
     });
-    for j in 0..k {
-        for i in 0..j {
-            out[(i, j)] = out[(j, i)];
-        }
-    }
-    out
+    faer::Mat::<f64>::from_fn(k, k, |i, j| lower[(i.max(j), i.min(j))].into())
 }
 
 /// `a b` on the library's pool.
@@ -223,9 +229,15 @@ mod tests {
     fn self_gram_equals_the_full_product() {
         let a = faer::Mat::<f64>::from_fn(37, 11, |i, j| ((i * 5 + j * 3) as f64 * 0.41).sin());
         let (half, full) = (self_gram(a.as_ref()), gram_product(a.as_ref(), a.as_ref()));
+        // In f32 (returned in f64): the same to f32's rounding.
+        let single = self_gram(faer::Mat::<f32>::from_fn(37, 11, |i, j| a[(i, j)] as f32).as_ref());
         for i in 0..11 {
             for j in 0..11 {
                 assert!((half[(i, j)] - full[(i, j)]).abs() < 1e-12, "({i}, {j})");
+                assert!(
+                    (single[(i, j)] - full[(i, j)]).abs() < 1e-5 * full[(i, i)].abs().max(1.0),
+                    "({i}, {j})"
+                );
             }
         }
     }
@@ -265,6 +277,23 @@ mod tests {
             .collect();
         solver.solve_in_place(&mut b2, 1);
         assert!(b2.iter().zip(&x_true).all(|(a, b)| (a - b).abs() < 1e-8));
+        // Analysed beforehand from the pattern alone (values of another
+        // matrix), then factorised with these: the same solution.
+        let mut analysed = SpdSolver::analyse(&(&lt * &l).map(|_| 1.0)).unwrap_or_else(|e| panic!("{e}"));
+        analysed.refactorise(&a2).unwrap();
+        let mut b3: Vec<f64> = a2
+            .outer_iterator()
+            .map(|row| row.iter().map(|(j, v)| v * x_true[j]).sum::<f64>())
+            .collect();
+        analysed.solve_in_place(&mut b3, 1);
+        assert!(b3.iter().zip(&x_true).all(|(a, b)| (a - b).abs() < 1e-8));
+        // A matrix of another pattern is refused, not factorised on the wrong analysis.
+        let mut eye = TriMat::new((n, n));
+        for i in 0..n {
+            eye.add_triplet(i, i, 1.0);
+        }
+        let eye: CsMat<f64> = eye.to_csr();
+        assert!(matches!(analysed.refactorise(&eye), Err(SolveError::PatternChanged)));
         // Without the diagonal the Laplacian system is singular.
         assert!(matches!(
             SpdSolver::new(&(&lt * &l)),

@@ -12,7 +12,7 @@ use morphface::model::prior::ShapePrior;
 use morphface::register::align::align;
 use morphface::register::clean::prepare_scan;
 use morphface::register::constraints::Constraints;
-use morphface::register::fit::{FitProblem, Smoothness, fit};
+use morphface::register::fit::{FitProblem, Smoothness, analyse_system, fit};
 use morphface::register::metrics::{MeasureInput, measure};
 use morphface::register::start::start_shape;
 use morphface::register::{RegisterError, RegistrationInput, RegistrationOptions, ScanLandmarks, Timings, register};
@@ -243,11 +243,21 @@ fn the_stages_by_hand_are_the_registration() {
         options: &options,
         schedule,
     };
+    // The system analysed on the aligned template's topology before the
+    // start shape existed: its pattern is the start shape's, so the fit
+    // refactorises it instead of analysing again.
+    let smoothness = Smoothness::new(&mesh).unwrap();
+    let mut analysed = analyse_system(&a.mesh).expect("the template's system is analysed");
+    let dim = smoothness.dtd.rows();
+    analysed
+        .refactorise(&(&smoothness.dtd + &sprs::CsMat::<f64>::eye(dim)))
+        .expect("the start shape's system has the analysed pattern");
     let mut iterations = 0;
     let fitted = fit(
         &problem,
         &mesh,
-        &Smoothness::new(&mesh).unwrap(),
+        &smoothness,
+        Some(analysed),
         &mut Timings::default(),
         &mut || {
             iterations += 1;

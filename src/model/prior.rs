@@ -446,7 +446,7 @@ pub fn fit_prior(
         }
         // Fixed parts of the normal equations: BᵀB (the weak point-to-point
         // pull acts on every sample vertex) and Σ B_lᵀ B_l over the landmark rows.
-        let btb = crate::linalg::self_gram(b.as_ref());
+        let btb = crate::linalg::self_gram(faer::Mat::<f32>::from_fn(b.nrows(), k, |r, j| b[(r, j)] as f32).as_ref());
         let mut lm_rows = faer::Mat::<f64>::zeros(3 * lm_pairs.len(), k);
         for (i, (v, _)) in lm_pairs.iter().enumerate() {
             let r = slot[v];
@@ -490,7 +490,7 @@ pub fn fit_prior(
     let mut t = *initial;
     let mut mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
     let mut normals = Vec::new();
-    const NORMAL_REFRESH: usize = 4;
+    const NORMAL_REFRESH: usize = 8;
     let rules = CorrespondenceRules::default();
     let mut previous: Option<Vec<correspondence::Correspondence>> = None;
     // B x after the last iteration's solve: the next one starts from it
@@ -579,11 +579,19 @@ pub fn fit_prior(
             let sw = c.weight.sqrt();
             let (bx, by, bz) = level.block(row, k);
             let (nx, ny, nz) = (sw * n.x, sw * n.y, sw * n.z);
-            p.extend(bx.iter().zip(by).zip(bz).map(|((x, y), z)| nx * x + ny * y + nz * z));
+            p.extend(
+                bx.iter()
+                    .zip(by)
+                    .zip(bz)
+                    .map(|((x, y), z)| (nx * x + ny * y + nz * z) as f32),
+            );
         }
         for (v, q) in &lm_pairs {
             w_res[slot[v]] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
         }
+        // In f32, half the time of the largest product of the fit; the
+        // ridge of the prior dwarfs its rounding (dev suite: the same error
+        // to the micrometre).
         let p = faer::MatRef::from_row_major_slice(&p, accepted, k);
         let gram = crate::linalg::self_gram(p);
         let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| {

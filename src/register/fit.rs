@@ -7,7 +7,7 @@ use super::nicp::Nicp;
 use super::options::{Method, RegistrationOptions, Schedule};
 use super::template::Template;
 use super::{IterationLog, RegisterError, Timings};
-use crate::linalg::SpdSolver;
+use crate::linalg::{SolveError, SpdSolver};
 use crate::mesh::TriMesh;
 use crate::mesh::deformation::{DeformationGradient, NormalColumn, deformation_smoothness, normal_column};
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
@@ -42,6 +42,18 @@ impl Smoothness {
     }
 }
 
+/// The fill-reducing analysis of the Laplacian method's system matrix for
+/// `mesh`'s topology (its values come later, at the start shape): the
+/// pattern of `DᵀD` plus the diagonal. `None` where the template has no
+/// deformation gradients (degenerate triangles); the fit then analyses the
+/// matrix itself and reports why it fails.
+pub fn analyse_system(mesh: &TriMesh) -> Option<SpdSolver> {
+    let pattern = Smoothness::new(mesh).ok()?.dtd;
+    let dim = pattern.rows();
+    let identity: CsMat<f64> = CsMat::eye(dim);
+    SpdSolver::analyse(&(&pattern + &identity)).ok()
+}
+
 /// What the fit holds the template to.
 pub struct FitProblem<'a> {
     pub template: &'a Template,
@@ -70,11 +82,13 @@ pub struct Fitted {
 }
 
 /// Fits `mesh` (at the start shape) to the scan, calling `tick` after every
-/// iteration (an error from it stops the fit).
+/// iteration (an error from it stops the fit). `analysed`: the system's
+/// analysis from [`analyse_system`], when it was made beforehand.
 pub fn fit(
     problem: &FitProblem,
     mesh: &TriMesh,
     smoothness: &Smoothness,
+    analysed: Option<SpdSolver>,
     timings: &mut Timings,
     tick: &mut dyn FnMut() -> Result<(), RegisterError>,
 ) -> Result<Fitted, RegisterError> {
@@ -92,7 +106,7 @@ pub fn fit(
     } = *problem;
     let (n, f) = (mesh.vertex_count(), mesh.triangle_count());
     let mut v = mesh.positions.clone();
-    let mut solver: Option<SpdSolver> = None;
+    let mut solver = analysed;
     let mut nicp = Nicp::new(mesh, edge);
     let mut nicp_x = Nicp::identity(n);
     let mut log = Vec::new();
@@ -207,9 +221,9 @@ pub fn fit(
                         // The pattern (DᵀD plus a diagonal that is never zero) is fixed: one symbolic analysis.
                         let a_mat = &smoothness.dtd.map(|x| x * alpha * edge * edge) + &diag;
                         let t = Instant::now();
-                        match solver.as_mut() {
-                            None => solver = Some(SpdSolver::new(&a_mat)?),
-                            Some(s) => s.refactorise(&a_mat)?,
+                        match solver.as_mut().map(|s| s.refactorise(&a_mat)) {
+                            None | Some(Err(SolveError::PatternChanged)) => solver = Some(SpdSolver::new(&a_mat)?),
+                            Some(r) => r?,
                         }
                         factorised_stage = true;
                         timings.factorisation += t.elapsed().as_secs_f64();

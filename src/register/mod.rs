@@ -306,25 +306,40 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
     let aligned = align::align(template, scan_landmarks)?;
     timings.alignment = t.elapsed().as_secs_f64();
 
-    let t = Instant::now();
-    let prepared = clean::prepare_scan(scan, &aligned, &options)?;
-    timings.cleaning = t.elapsed().as_secs_f64();
-    tick()?;
-
-    let t = Instant::now();
+    // The sparse system's analysis depends on the template's topology
+    // alone: it runs on a thread of its own while the scan is cleaned and
+    // the prior fitted (about 50 ms of a registration's wall time).
+    let (prepared, start, analysed) = std::thread::scope(|scope| {
+        let analysis = (options.method == Method::Laplacian).then(|| {
+            // Unwinding stops in the thread: without an analysis the fit makes its own.
+            scope.spawn(|| {
+                std::panic::catch_unwind(|| fit::analyse_system(&aligned.mesh))
+                    .ok()
+                    .flatten()
+            })
+        });
+        let t = Instant::now();
+        let prepared = clean::prepare_scan(scan, &aligned, &options)?;
+        timings.cleaning = t.elapsed().as_secs_f64();
+        tick()?;
+        let t = Instant::now();
+        let start = start::start_shape(
+            template,
+            prior,
+            &aligned,
+            &prepared.surface,
+            scan_landmarks,
+            landmark_weight,
+        )?;
+        timings.prior = t.elapsed().as_secs_f64();
+        tick()?;
+        let analysed = analysis.and_then(|h| h.join().ok()).flatten();
+        Ok::<_, RegisterError>((prepared, start, analysed))
+    })?;
     let start::StartShape {
         positions: start,
         landmark_trust,
-    } = start::start_shape(
-        template,
-        prior,
-        &aligned,
-        &prepared.surface,
-        scan_landmarks,
-        landmark_weight,
-    )?;
-    timings.prior = t.elapsed().as_secs_f64();
-    tick()?;
+    } = start;
 
     let t = Instant::now();
     let start_mesh = TriMesh::new(start.clone(), aligned.mesh.triangles.clone());
@@ -345,7 +360,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
         options: &options,
         schedule,
     };
-    let fitted = fit::fit(&problem, &start_mesh, &smoothness, &mut timings, &mut tick)?;
+    let fitted = fit::fit(&problem, &start_mesh, &smoothness, analysed, &mut timings, &mut tick)?;
     let mesh = TriMesh::new(fitted.positions, start_mesh.triangles);
 
     let t = Instant::now();

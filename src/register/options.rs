@@ -50,8 +50,8 @@ impl Schedule {
     /// the person's.
     pub fn with_prior() -> Schedule {
         Schedule {
-            stiffness: vec![300.0, 100.0, 30.0, 10.0, 3.0],
-            iterations_per_stage: 2,
+            stiffness: vec![300.0, 30.0, 3.0],
+            iterations_per_stage: 3,
             landmark_weight: [1.0, 0.1],
             robust_scale: 1.0,
             neck_plane: true,
