@@ -32,7 +32,7 @@ use std::sync::OnceLock;
 
 fn ict() -> &'static IctModel {
     static ICT: OnceLock<IctModel> = OnceLock::new();
-    ICT.get_or_init(|| IctModel::load(common::ict_npz()).unwrap())
+    ICT.get_or_init(common::ict_model)
 }
 
 fn model() -> &'static MorphableModel {
@@ -653,9 +653,12 @@ fn mismatched_topology_between_model_and_mesh() {
     // Through the C ABI: the template mesh (9409 vertices) against a 3-vertex mesh.
     let h = create(points_view(&TRIANGLE), indices_view(&[[0, 1, 2]])).unwrap();
     let mut m = std::ptr::null_mut();
-    let path = std::ffi::CString::new(common::ict_npz().to_str().unwrap()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let saved = dir.path().join("model.npz");
+    model.save(&saved).unwrap();
+    let path = std::ffi::CString::new(saved.to_str().unwrap()).unwrap();
     assert_eq!(
-        unsafe { morphface::ffi::model::mf_model_import_ict(path.as_ptr(), 0.5, &mut m) },
+        unsafe { morphface::ffi::model::mf_model_load(path.as_ptr(), &mut m) },
         MF_OK
     );
     let mut fit = std::ptr::null_mut();

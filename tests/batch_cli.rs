@@ -35,23 +35,24 @@ fn s(p: &Path) -> &str {
 
 /// Five simulated scans and a broken one, with their manifest.
 fn write_scans(dir: &Path) -> std::path::PathBuf {
-    let ict = common::ict_npz();
+    let model = common::synth_model_args();
     let mut csv = String::from("scan,landmarks,identity,expression\n");
     for (i, expression) in ["neutral", "happy", "surprise", "sad", "anger"].iter().enumerate() {
         let case = dir.join(format!("case{i}"));
-        let out = morphface(&[
-            "synth",
-            "--model",
-            s(&ict),
+        let seed = (i + 1).to_string();
+        let mut args: Vec<&str> = vec!["synth"];
+        args.extend(model.iter().map(String::as_str));
+        args.extend([
             "--out",
             s(&case),
             "--expression",
             expression,
             "--seed",
-            &(i + 1).to_string(),
+            &seed,
             "--resolution-mm",
             "1.2",
         ]);
+        let out = morphface(&args);
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         // The last row has no landmarks: they are detected.
         let landmarks = if i == 4 {

@@ -162,19 +162,20 @@ fn errors_name_the_problem_and_write_nothing() {
 
 #[test]
 fn convert_repairs_and_keeps_landmarks_on_their_vertices() {
+    let Some(ict) = common::ict_npz() else { return };
     let dir = tempfile::tempdir().unwrap();
     let out_mesh = dir.path().join("ict.obj");
     let out_lm = dir.path().join("ict_landmarks.txt");
     let out = morphface(&[
         "convert",
-        common::ict_npz().to_str().unwrap(),
+        ict.to_str().unwrap(),
         out_mesh.to_str().unwrap(),
         "--repair",
         "--landmark-indices",
         out_lm.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let (m, l) = morphface::io::npz::read_ict_template(common::ict_npz()).unwrap();
+    let (m, l) = morphface::io::npz::read_ict_template(&ict).unwrap();
     assert_eq!(morphface::io::read_mesh(&out_mesh).unwrap(), m);
     assert_eq!(morphface::io::landmarks::read_vertex_indices(&out_lm).unwrap(), l);
     // The shipped template is this conversion, in single precision.

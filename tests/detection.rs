@@ -4,7 +4,7 @@
 mod common;
 
 use morphface::TriMesh;
-use morphface::model::ict::{Expression, IctModel};
+use morphface::model::ict::Expression;
 use morphface::model::prior::ShapePrior;
 use morphface::register::detect::{DetectionOptions, detect_landmarks};
 use morphface::register::{RegisterError, RegistrationInput, RegistrationOptions, ScanLandmarks, Template, register};
@@ -12,7 +12,7 @@ use morphface::synth::{ScanSpec, SimulatedScan, Unit, simulate};
 use nalgebra::{Point3, Vector3};
 
 fn scan(seed: u64, rotation_deg: [f64; 3], unit: Unit, expression: Expression) -> SimulatedScan {
-    let model = IctModel::load(common::ict_npz()).unwrap();
+    let model = common::ict_model();
     simulate(
         &model,
         &ScanSpec {

@@ -157,7 +157,7 @@ fn write_fuzz_seeds() {
         }
     }
     // The .npz loaders: models and an ICT-style archive over a 60-triangle patch of the ICT face.
-    let ict = IctModel::load(common::ict_npz()).unwrap();
+    let ict = common::ict_model();
     let (small, kept) = patch(&ict.neutral, 60);
     let cut = |mode: &Vec<f32>| -> Vec<f32> {
         kept.iter()

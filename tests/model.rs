@@ -15,7 +15,7 @@ use std::sync::OnceLock;
 
 fn ict() -> &'static IctModel {
     static ICT: OnceLock<IctModel> = OnceLock::new();
-    ICT.get_or_init(|| IctModel::load(common::ict_npz()).unwrap())
+    ICT.get_or_init(common::ict_model)
 }
 
 fn labels(faces: &[SyntheticFace]) -> Vec<TrainingFace> {
@@ -714,6 +714,9 @@ fn procrustes_alignment_undoes_poses() {
 /// expression names, and the same faces to a few hundredths of a millimetre.
 #[test]
 fn built_in_model_makes_the_full_models_faces() {
+    if common::ict_npz().is_none() {
+        return;
+    }
     let full = ict();
     let built_in = IctModel::built_in().unwrap();
     assert_eq!(built_in.neutral.triangles, full.neutral.triangles);

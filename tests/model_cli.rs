@@ -59,7 +59,7 @@ fn write_training_set(dir: &Path, ict: &IctModel) -> std::path::PathBuf {
 
 #[test]
 fn build_fit_reconstruct_from_the_command_line() {
-    let ict = IctModel::load(common::ict_npz()).unwrap();
+    let ict = common::ict_model();
     let dir = tempfile::tempdir().unwrap();
     let manifest = write_training_set(dir.path(), &ict);
     let model_path = dir.path().join("model.npz");
@@ -317,6 +317,7 @@ fn build_fit_reconstruct_from_the_command_line() {
 
 #[test]
 fn import_and_export_models() {
+    let Some(ict) = common::ict_npz() else { return };
     let dir = tempfile::tempdir().unwrap();
     let ict_model = dir.path().join("ict.npz");
     ok(&morphface(&[
@@ -324,7 +325,7 @@ fn import_and_export_models() {
         "--format",
         "ict-npz",
         "--in",
-        s(&common::ict_npz()),
+        s(&ict),
         "--out",
         s(&ict_model),
     ]));

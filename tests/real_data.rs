@@ -10,7 +10,8 @@ use morphface::mesh::{geometry, laplacian};
 
 #[test]
 fn ict_template_is_a_clean_open_surface() {
-    let (mesh, landmarks) = morphface::io::npz::read_ict_template(common::ict_npz()).unwrap();
+    let Some(ict) = common::ict_npz() else { return };
+    let (mesh, landmarks) = morphface::io::npz::read_ict_template(ict).unwrap();
     assert_eq!((mesh.vertex_count(), mesh.triangle_count()), (9409, 18461));
     assert_eq!(landmarks.len(), 68);
     mesh.validate().unwrap();
@@ -56,7 +57,11 @@ fn real_scans_load_with_a_repair_report() {
 
 #[test]
 fn every_writer_round_trips_real_meshes() {
-    let (ict, _) = morphface::io::npz::read_ict_template(common::ict_npz()).unwrap();
+    // The ICT mesh in double precision when present, else the bundled template.
+    let ict = match common::ict_npz() {
+        Some(p) => morphface::io::npz::read_ict_template(p).unwrap().0,
+        None => morphface::io::read_mesh(common::bundled_data_dir().join("template/ict_neutral.ply")).unwrap(),
+    };
     let mut meshes = vec![("ict", ict)];
     for (name, path) in common::real_scans().into_iter().take(2) {
         let mut m = read_mesh(&path).unwrap();

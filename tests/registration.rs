@@ -137,7 +137,7 @@ fn folds(mesh: &[Point3<f64>], rest: &[Point3<f64>], triangles: &[[u32; 3]]) -> 
 }
 
 fn run_suite(options: RegistrationOptions, limit_mm: f64, max_flipped_fraction: f64) {
-    let model = IctModel::load(common::ict_npz()).unwrap();
+    let model = common::ict_model();
     let template = Template::default_ict().unwrap();
     let prior = ShapePrior::default_ict().unwrap();
     let use_prior = true;

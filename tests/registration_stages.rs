@@ -7,7 +7,6 @@ mod common;
 use common::{prior, template};
 
 use morphface::TriMesh;
-use morphface::model::ict::IctModel;
 use morphface::model::prior::ShapePrior;
 use morphface::register::align::align;
 use morphface::register::clean::prepare_scan;
@@ -25,7 +24,7 @@ use std::sync::OnceLock;
 fn scan() -> &'static SimulatedScan {
     static S: OnceLock<SimulatedScan> = OnceLock::new();
     S.get_or_init(|| {
-        let model = IctModel::load(common::ict_npz()).unwrap();
+        let model = common::ict_model();
         simulate(
             &model,
             &ScanSpec {

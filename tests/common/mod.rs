@@ -3,29 +3,54 @@
 
 use std::path::PathBuf;
 
-/// `../shared/data` beside the project (or `$MORPHFACE_DATA`). The real
-/// scans are part of what the tests check, so a missing folder is a failure,
-/// not a skip.
 /// The data that ships with the project (`data/`: the template, its prior,
 /// the real scans): present on every clone.
 pub fn bundled_data_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data")
 }
 
-pub fn data_dir() -> PathBuf {
+/// `../shared/data` beside the project (or `$MORPHFACE_DATA`), when this
+/// machine has it.
+pub fn data_dir() -> Option<PathBuf> {
     let dir = std::env::var_os("MORPHFACE_DATA")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    assert!(
-        dir.join("README.md").exists(),
-        "real face data not found at {} (set MORPHFACE_DATA)",
-        dir.display()
-    );
-    dir
+    dir.join("README.md").exists().then_some(dir)
 }
 
-pub fn ict_npz() -> PathBuf {
-    data_dir().join("ict-face/ict_face_only.npz")
+/// The full ICT model's file, or `None` with a note on stderr: a test that
+/// needs the file itself returns early (`let Some(p) = ict_npz() else { return };`),
+/// so a clone without `../shared` passes on the bundled data alone.
+pub fn ict_npz() -> Option<PathBuf> {
+    let path = data_dir()
+        .map(|d| d.join("ict-face/ict_face_only.npz"))
+        .filter(|p| p.exists());
+    if path.is_none() {
+        eprintln!(
+            "skipped: the full ICT model (../shared/data/ict-face/ict_face_only.npz or $MORPHFACE_DATA) is not on this machine"
+        );
+    }
+    path
+}
+
+/// The ICT model the tests draw faces from: the full one when present,
+/// else the built-in one (the bundled template with the prior's 100
+/// identity modes and 53 expressions: the same faces to 0.04 mm).
+pub fn ict_model() -> morphface::model::ict::IctModel {
+    match ict_npz() {
+        Some(p) => morphface::model::ict::IctModel::load(p).unwrap(),
+        None => {
+            eprintln!("using the built-in ICT model instead");
+            morphface::model::ict::IctModel::built_in().unwrap()
+        }
+    }
+}
+
+/// `synth`'s model arguments: the full model when present, else none (the built-in one).
+pub fn synth_model_args() -> Vec<String> {
+    ict_npz()
+        .map(|p| vec!["--model".to_string(), p.to_str().unwrap().to_string()])
+        .unwrap_or_default()
 }
 
 /// The real scans: (name, mesh path, landmark path if any).
