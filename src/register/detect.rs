@@ -85,6 +85,11 @@ pub struct DetectionOptions {
     /// detection `uncertain` (facebench's any-pose scans from behind the
     /// head: 0.01-0.14; every scan that shows the face: 0.29 or more).
     pub uncertain_coverage: f64,
+    /// The prior fit after the search reads the scan resampled to this many
+    /// mean template edges, as the registration does
+    /// ([`super::RegistrationOptions::scan_resolution`]); `None`: as it is.
+    /// A dense scan's surface index then costs a fraction of the raw one's.
+    pub scan_resolution: Option<f64>,
 }
 
 impl Default for DetectionOptions {
@@ -109,6 +114,7 @@ impl Default for DetectionOptions {
             shown_distance_iod: 0.08,
             landmark_weight: 0.1,
             uncertain_coverage: 0.2,
+            scan_resolution: Some(0.6),
         }
     }
 }
@@ -624,10 +630,14 @@ pub fn detect_landmarks(
     let pose = best.pose.inverse();
 
     // 3. The shape: the prior fitted from the pose, without landmarks.
-    let scan_surface = SurfaceIndex::new(scan).map_err(RegisterError::Scan)?;
     let edge =
         crate::mesh::geometry::mean_edge_length(&template.mesh, &crate::mesh::topology::Edges::new(&template.mesh))
             * pose.scale;
+    let resampled = options
+        .scan_resolution
+        .and_then(|k| crate::mesh::resample::resample_to_edge(scan, k * edge))
+        .map(|m| TriMesh::new(m.positions, m.triangles));
+    let scan_surface = SurfaceIndex::new(resampled.as_ref().unwrap_or(scan)).map_err(RegisterError::Scan)?;
     let face: Vec<Point3<f64>> = match prior {
         Some(prior) => {
             let none = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); template.landmarks.len()];
