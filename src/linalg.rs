@@ -176,8 +176,8 @@ pub fn gram_product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> faer:
 
 /// `aᵀ a`, computing the lower triangle only (half the work of
 /// [`gram_product`]) and mirroring it; in `a`'s precision, returned in f64
-/// (an f32 `a` halves the time where the products feed a regularised
-/// solve that f32's 1e-7 relative rounding does not disturb).
+/// (an f32 `a` is faster where the products feed a regularised solve that
+/// f32's 1e-7 relative rounding does not disturb).
 pub fn self_gram<T: faer::traits::ComplexField + Copy + Into<f64>>(a: faer::MatRef<'_, T>) -> faer::Mat<f64> {
     use faer::linalg::matmul::triangular::BlockStructure;
     let k = a.ncols();

@@ -589,9 +589,9 @@ pub fn fit_prior(
         for (v, q) in &lm_pairs {
             w_res[slot[v]] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
         }
-        // In f32, half the time of the largest product of the fit; the
-        // ridge of the prior dwarfs its rounding (dev suite: the same error
-        // to the micrometre).
+        // In f32: the fit's largest product in about two thirds of the time
+        // (0.10-0.15 -> 0.07-0.08 s a registration); the prior's ridge
+        // dwarfs the rounding (dev suite: the same error to the micrometre).
         let p = faer::MatRef::from_row_major_slice(&p, accepted, k);
         let gram = crate::linalg::self_gram(p);
         let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| {

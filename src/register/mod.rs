@@ -308,9 +308,11 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
 
     // The sparse system's analysis depends on the template's topology
     // alone: it runs on a thread of its own while the scan is cleaned and
-    // the prior fitted (about 50 ms of a registration's wall time).
+    // the prior fitted (about 50 ms of a registration's wall time). Not
+    // when the library was limited to one thread: the fit then makes it.
+    let concurrent = options.method == Method::Laplacian && crate::parallel::thread_count() > 1;
     let (prepared, start, analysed) = std::thread::scope(|scope| {
-        let analysis = (options.method == Method::Laplacian).then(|| {
+        let analysis = concurrent.then(|| {
             // Unwinding stops in the thread: without an analysis the fit makes its own.
             scope.spawn(|| {
                 std::panic::catch_unwind(|| fit::analyse_system(&aligned.mesh))
