@@ -271,29 +271,25 @@ mod tests {
         // Same pattern, new values (zero-weight diagonal entries stay present).
         let a2 = &a + &a;
         solver.refactorise(&a2).unwrap();
-        let mut b2: Vec<f64> = a2
+        let rhs2: Vec<f64> = a2
             .outer_iterator()
             .map(|row| row.iter().map(|(j, v)| v * x_true[j]).sum::<f64>())
             .collect();
+        let mut b2 = rhs2.clone();
         solver.solve_in_place(&mut b2, 1);
         assert!(b2.iter().zip(&x_true).all(|(a, b)| (a - b).abs() < 1e-8));
         // Analysed beforehand from the pattern alone (values of another
         // matrix), then factorised with these: the same solution.
         let mut analysed = SpdSolver::analyse(&(&lt * &l).map(|_| 1.0)).unwrap_or_else(|e| panic!("{e}"));
         analysed.refactorise(&a2).unwrap();
-        let mut b3: Vec<f64> = a2
-            .outer_iterator()
-            .map(|row| row.iter().map(|(j, v)| v * x_true[j]).sum::<f64>())
-            .collect();
+        let mut b3 = rhs2;
         analysed.solve_in_place(&mut b3, 1);
         assert!(b3.iter().zip(&x_true).all(|(a, b)| (a - b).abs() < 1e-8));
         // A matrix of another pattern is refused, not factorised on the wrong analysis.
-        let mut eye = TriMat::new((n, n));
-        for i in 0..n {
-            eye.add_triplet(i, i, 1.0);
-        }
-        let eye: CsMat<f64> = eye.to_csr();
-        assert!(matches!(analysed.refactorise(&eye), Err(SolveError::PatternChanged)));
+        assert!(matches!(
+            analysed.refactorise(&CsMat::<f64>::eye(n)),
+            Err(SolveError::PatternChanged)
+        ));
         // Without the diagonal the Laplacian system is singular.
         assert!(matches!(
             SpdSolver::new(&(&lt * &l)),
