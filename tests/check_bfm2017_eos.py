@@ -3,10 +3,12 @@ eos does in its BFM 2017 conversion recipe (shape, expression and colour PCA
 models from the file's groups, then one MorphableModel), draws the face for
 given coefficients and compares it with morphface's own instance.
 
-    python check_bfm2017_eos.py MODEL.h5 COEFFICIENTS.txt EXPECTED.txt
+    python check_bfm2017_eos.py MODEL.h5 COEFFICIENTS.txt EXPECTED.txt [COLOURS.txt]
 
-COEFFICIENTS.txt: two lines, the identity then the expression coefficients
-(standard deviations); EXPECTED.txt: one `x y z` per vertex.
+COEFFICIENTS.txt: the identity, the expression and (optionally) the colour
+coefficients (standard deviations), one line each; EXPECTED.txt: one `x y z`
+per vertex; COLOURS.txt: morphface's colour for them, one `r g b` per vertex
+in [0, 1].
 """
 
 import sys
@@ -16,8 +18,10 @@ import h5py
 import numpy as np
 
 path, coefficients, expected = sys.argv[1:4]
+expected_colours = np.loadtxt(sys.argv[4]) if len(sys.argv) > 4 else None
 with open(coefficients) as f:
-    identity, expression = ([float(x) for x in line.split()] for line in f.read().splitlines()[:2])
+    lines = f.read().splitlines() + ["", ""]
+    identity, expression, colour = ([float(x) for x in line.split()] for line in lines[:3])
 expected = np.loadtxt(expected)
 
 
@@ -35,7 +39,7 @@ def pca_model(h, group):
 with h5py.File(path, "r") as h:
     shape, expr, color = (pca_model(h, g) for g in ("shape", "expression", "color"))
 model = eos.morphablemodel.MorphableModel(shape, expr, color)
-mesh = model.draw_sample(identity, expression, [])
+mesh = model.draw_sample(identity, expression, colour)
 vertices = np.array(mesh.vertices, dtype=np.float64)
 assert vertices.shape == expected.shape, (vertices.shape, expected.shape)
 scale = np.abs(expected).max()
@@ -45,4 +49,12 @@ print(f"eos {len(vertices)} vertices, largest difference from morphface {worst:.
       f"colour model: {color.get_num_principal_components()} components, colours in "
       f"[{colours.min():.2f}, {colours.max():.2f}]")
 assert worst < 1e-5 * scale, worst
-assert colours.shape == vertices.shape and np.all((colours >= 0) & (colours <= 1))
+assert colours.shape == vertices.shape
+if expected_colours is None:
+    # The grey stand-in of a model without colour.
+    assert np.all((colours >= 0) & (colours <= 1))
+else:
+    # eos clamps nothing; morphface's instance is unclamped too.
+    worst_colour = np.abs(colours - expected_colours).max()
+    print(f"eos colours: largest difference from morphface {worst_colour:.2e}")
+    assert worst_colour < 1e-5, worst_colour

@@ -347,7 +347,7 @@ fn neutral_origin_animation_and_transfer() {
         let fit = fit_mesh(model, positions, None, &FitOptions::default()).unwrap();
         let without = Coefficients {
             identity: fit.coefficients.identity.clone(),
-            expression: vec![],
+            ..Coefficients::default()
         };
         let a = model.instance(&fit.coefficients).unwrap();
         let b = model.instance(&without).unwrap();
@@ -476,7 +476,7 @@ fn bad_training_sets_and_arguments_are_refused() {
         .0;
     let too_many = Coefficients {
         identity: vec![0.0; 50],
-        expression: vec![],
+        ..Coefficients::default()
     };
     assert!(matches!(
         model.instance(&too_many),

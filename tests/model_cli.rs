@@ -357,6 +357,7 @@ fn import_and_export_models() {
         let c = Coefficients {
             identity: (0..100).map(|k| ((k % 7) as f64 - 3.0) / 2.0).collect(),
             expression: (0..53).map(|k| ((k % 5) as f64 - 2.0) / 2.0).collect(),
+            colour: Vec::new(),
         };
         let (p, q) = (m.instance(&c).unwrap(), b.instance(&c).unwrap());
         let scale = p.iter().map(|x| x.coords.norm()).fold(0.0, f64::max);

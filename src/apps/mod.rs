@@ -191,5 +191,6 @@ pub fn model_caricature(coefficients: &Coefficients, k: f64) -> Coefficients {
     Coefficients {
         identity: coefficients.identity.iter().map(|a| a * k).collect(),
         expression: coefficients.expression.clone(),
+        colour: coefficients.colour.clone(),
     }
 }

@@ -3,7 +3,7 @@
 //! | format | read | write | attributes kept |
 //! |---|---|---|---|
 //! | PLY (ASCII, binary little/big endian) | yes | yes | normals, colours, texture coordinates |
-//! | OBJ (`v`/`vt`/`vn`/`f`, materials ignored) | yes | yes | normals, colours (`v x y z r g b`), texture coordinates |
+//! | OBJ (`v`/`vt`/`vn`/`f`; of materials, the `map_Kd` texture) | yes | yes | normals, colours (`v x y z r g b`, or the texture image sampled at each vertex: [`texture`]), texture coordinates |
 //! | OFF (`OFF`, `COFF`, `NOFF`, `STOFF` …) | yes | yes | normals, colours, texture coordinates |
 //! | STL (ASCII and binary) | yes | yes | none (binary STL is single precision) |
 //! | VRML 2.0 `IndexedFaceSet` (`.wrl`) | yes | no | colours, texture coordinates |
@@ -32,6 +32,7 @@ pub mod pcd;
 pub mod ply;
 pub mod stl;
 mod text;
+pub mod texture;
 pub mod wrl;
 
 use crate::mesh::{MeshError, TriMesh};
@@ -174,11 +175,23 @@ fn format_of(path: &Path) -> Result<Format, IoError> {
     })
 }
 
-/// Reads a mesh, choosing the format from the file extension.
+/// Reads a mesh, choosing the format from the file extension. An OBJ with
+/// texture coordinates and no vertex colours whose material names a
+/// texture image gets vertex colours sampled from it ([`texture`]); an
+/// image that is missing (scans are often shared without theirs) leaves the
+/// mesh without colour, one that cannot be decoded is an error.
 pub fn read_mesh(path: impl AsRef<Path>) -> Result<TriMesh, IoError> {
     let path = path.as_ref();
     let format = format_of(path)?;
-    read_mesh_from(open(path)?, format).map_err(|e| e.in_file(path))
+    let mut mesh = read_mesh_from(open(path)?, format).map_err(|e| e.in_file(path))?;
+    if format == Format::Obj
+        && mesh.uvs.is_some()
+        && mesh.colors.is_none()
+        && let Some(image) = texture::obj_texture_path(path)
+    {
+        texture::bake_texture(&mut mesh, &texture::read_texture(&image)?);
+    }
+    Ok(mesh)
 }
 
 /// Reads a mesh of the given format from a buffered stream.

@@ -60,6 +60,19 @@ pub fn read_array_from(reader: impl std::io::Read + std::io::Seek, name: &str) -
     Ok(Array { shape, data })
 }
 
+/// Whether the `.npz` archive at `path` holds array `name` (optional arrays
+/// of newer writers).
+pub fn has_array(path: &Path, name: &str) -> Result<bool, IoError> {
+    let file = std::fs::File::open(path).map_err(|source| IoError::Os {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let archive = zip::ZipArchive::new(std::io::BufReader::new(file))
+        .map_err(|e| IoError::malformed("NPZ", path.display().to_string(), format!("not a zip archive: {e}")))?;
+    let entry = format!("{name}.npy");
+    Ok(archive.index_for_name(&entry).is_some())
+}
+
 /// An array to write into an `.npz` archive.
 pub enum NpyData<'a> {
     F64(&'a [f64]),

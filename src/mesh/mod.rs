@@ -23,6 +23,17 @@ use nalgebra::{Point3, Vector3};
 /// An RGBA colour, 8 bits per channel (PLY's `uchar red/green/blue/alpha`).
 pub type Rgba = [u8; 4];
 
+/// An 8-bit colour's RGB in [0, 1] (the colour model's units; alpha dropped).
+pub fn rgb_unit(c: Rgba) -> [f64; 3] {
+    [c[0], c[1], c[2]].map(|v| f64::from(v) / 255.0)
+}
+
+/// RGB in [0, 1] (clamped; NaN as 0) as an opaque 8-bit colour.
+pub fn rgba_from_unit(rgb: [f64; 3]) -> Rgba {
+    let byte = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    [byte(rgb[0]), byte(rgb[1]), byte(rgb[2]), 255]
+}
+
 /// A triangle mesh with optional per-vertex attributes.
 ///
 /// The fields are public so that callers can build and edit meshes freely;

@@ -73,6 +73,8 @@ pub enum Alignment {
 pub struct BuildOptions {
     pub identity: Truncation,
     pub expression: Truncation,
+    /// Components of the colour PCA ([`build_colour_model`]).
+    pub colour: Truncation,
     pub method: PcaMethod,
     pub expression_origin: ExpressionOrigin,
     /// Procrustes alignment of the faces first (the model is in the frame of
@@ -94,6 +96,7 @@ impl Default for BuildOptions {
         BuildOptions {
             identity: Truncation::Count(40),
             expression: Truncation::Count(40),
+            colour: Truncation::Count(40),
             method: PcaMethod::Auto,
             expression_origin: ExpressionOrigin::Neutral,
             alignment: Alignment::None,
@@ -131,6 +134,77 @@ pub struct BuildReport {
 
 /// Loads training face `i` (its vertex positions in template topology).
 pub type FaceLoader<'a> = dyn Fn(usize) -> Result<Vec<Point3<f64>>, ModelError> + Sync + 'a;
+
+/// Loads training face `i`'s vertex colours (RGB in [0, 1], one per
+/// vertex), `None` when it has none.
+pub type ColourLoader<'a> = dyn Fn(usize) -> Result<Option<Vec<[f64; 3]>>, ModelError> + Sync + 'a;
+
+/// What [`build_colour_model`] did.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct ColourReport {
+    /// Neutral faces with colours, the PCA's samples.
+    pub samples: usize,
+    /// Neutral faces without colours, left out.
+    pub without_colour: usize,
+    pub components: usize,
+    /// Fraction of the colour variance the kept components retain.
+    pub retained: f64,
+    pub method: String,
+}
+
+/// The colour PCA of a training set (the paper's future work): per-vertex
+/// RGB in [0, 1] of each identity's neutral face (albedo is the person's,
+/// not the expression's; expressive faces are not read), centred at their
+/// mean, truncated by `options.colour`. Neutral faces without colours are
+/// left out (the report counts them); `None` when fewer than two have
+/// colours, so a training set without colour builds a model without it.
+/// Set the result as [`MorphableModel::colour`] of the [`build_model`]
+/// model of the same faces.
+pub fn build_colour_model(
+    faces: &[TrainingFace],
+    load: &ColourLoader,
+    options: &BuildOptions,
+) -> Result<Option<(Subspace, ColourReport)>, ModelError> {
+    let neutrals: Vec<usize> = (0..faces.len()).filter(|&i| faces[i].expression == "neutral").collect();
+    let mut coloured = Vec::new();
+    let mut d = None;
+    for &i in &neutrals {
+        if let Some(c) = load(i)? {
+            match d {
+                None => d = Some(3 * c.len()),
+                Some(d) if d != 3 * c.len() => {
+                    return Err(ModelError::Training(format!(
+                        "face {i} has {} vertex colours, the first coloured neutral face {}",
+                        c.len(),
+                        d / 3
+                    )));
+                }
+                Some(_) => {}
+            }
+            coloured.push(i);
+        }
+    }
+    let Some(d) = d.filter(|_| coloured.len() >= 2) else {
+        return Ok(None);
+    };
+    let rows = |r: usize| -> Result<Vec<f64>, ModelError> {
+        let i = coloured[r];
+        let c = load(i)?.ok_or_else(|| ModelError::Training(format!("face {i} lost its colours")))?;
+        if 3 * c.len() != d || c.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(ModelError::Training(format!("face {i} has unusable colours")));
+        }
+        Ok(c.into_iter().flatten().collect())
+    };
+    let (subspace, stats) = pca(&rows, coloured.len(), d, true, options.colour, options)?;
+    let report = ColourReport {
+        samples: coloured.len(),
+        without_colour: neutrals.len() - coloured.len(),
+        components: subspace.components(),
+        retained: stats.retained,
+        method: stats.method.to_string(),
+    };
+    Ok(Some((subspace, report)))
+}
 
 /// Builds a model from `faces`, whose vertex positions `load(i)` gives, on
 /// the topology `triangles` with `landmarks`.
@@ -250,6 +324,7 @@ pub fn build_model(
         seconds: t0.elapsed().as_secs_f64(),
     };
     let model = MorphableModel {
+        colour: None,
         identity,
         expression,
         triangles,

@@ -135,7 +135,7 @@ pub fn specificity(
                 c.identity.truncate(k);
                 let face = model.instance(&Coefficients {
                     identity: c.identity,
-                    expression: Vec::new(),
+                    ..Coefficients::default()
                 })?;
                 let nearest = training
                     .iter()

@@ -142,6 +142,7 @@ impl Design {
         Coefficients {
             identity: alpha[..self.kid].to_vec(),
             expression: alpha[self.kid..].to_vec(),
+            colour: Vec::new(),
         }
     }
 }
@@ -590,5 +591,97 @@ pub fn fit_scan(
     Ok(ScanFit {
         fit: model_fit(&design, &post, pose, positions, sigma, w, rms)?,
         corresponded: corresponded.into_iter().map(|v| v as u32).collect(),
+    })
+}
+
+/// A fit of the model's colour PCA to observed vertex colours.
+#[derive(Clone, Debug)]
+pub struct ColourFit {
+    /// Colour coefficients (standard-deviation units).
+    pub coefficients: Vec<f64>,
+    /// The model's colour with them at every vertex, RGB in [0, 1] (not clamped).
+    pub colours: Vec<[f64; 3]>,
+    /// RMS difference at the observed vertices, per channel, in [0, 1] units.
+    pub rms_residual: f64,
+}
+
+/// Fits the colour subspace to `colours` (one per model vertex, RGB in
+/// [0, 1]) at the vertices `observed` (all when `None`): the posterior mean
+/// `min_β ‖A_o β − (c_o − mean_o)‖² / σ² + ‖β‖²` with
+/// `A = U_col diag(σ_col)` and `σ` the noise per channel (`noise_sd`, else
+/// the model's PPCA noise, at least 1/255). Errors when the model has no colour.
+pub fn fit_colour(
+    model: &MorphableModel,
+    colours: &[[f64; 3]],
+    observed: Option<&[u32]>,
+    noise_sd: Option<f64>,
+) -> Result<ColourFit, ModelError> {
+    let sub = model
+        .colour
+        .as_ref()
+        .ok_or_else(|| ModelError::Invalid("the model has no colour model".into()))?;
+    if colours.len() != model.vertex_count() {
+        return Err(ModelError::VertexCount {
+            got: colours.len(),
+            expected: model.vertex_count(),
+        });
+    }
+    if noise_sd.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
+        return Err(ModelError::Invalid("noise_sd must be positive".into()));
+    }
+    let rows: Vec<usize> = match observed {
+        Some(o) => check_rows(model, o)?,
+        None => (0..colours.len()).collect(),
+    };
+    let rows: Vec<usize> = rows
+        .into_iter()
+        .filter(|&v| colours[v].iter().all(|x| x.is_finite()))
+        .collect();
+    if rows.is_empty() {
+        return Err(ModelError::Invalid("no observed vertex with a finite colour".into()));
+    }
+    let sigma = noise_sd.unwrap_or(sub.noise_variance.sqrt().max(1.0 / 255.0));
+    let k = sub.components();
+    let sd = sub.standard_deviations();
+    // Rows of A and of the centred observations, three per vertex.
+    let m = 3 * rows.len();
+    let a = Mat::<f64>::from_fn(m, k, |r, j| sd[j] * sub.direction(j)[3 * rows[r / 3] + r % 3]);
+    let y = Mat::<f64>::from_fn(m, 1, |r, _| {
+        let i = 3 * rows[r / 3] + r % 3;
+        colours[rows[r / 3]][r % 3] - sub.mean[i]
+    });
+    let beta: Vec<f64> = if k == 0 {
+        Vec::new()
+    } else {
+        let mut lhs = a.transpose() * &a;
+        let inv_var = 1.0 / (sigma * sigma);
+        for i in 0..k {
+            for j in 0..k {
+                lhs[(i, j)] *= inv_var;
+            }
+            lhs[(i, i)] += 1.0;
+        }
+        let rhs = (a.transpose() * &y) * faer::Scale(inv_var);
+        let chol = lhs
+            .llt(Side::Lower)
+            .map_err(|e| ModelError::Numerical(format!("colour fit: {e:?}")))?;
+        let x = chol.solve(&rhs);
+        (0..k).map(|j| x[(j, 0)]).collect()
+    };
+    let c = Coefficients {
+        colour: beta.clone(),
+        ..Coefficients::default()
+    };
+    let fitted = model.colour_instance(&c)?.expect("the model has colour");
+    let rms = (rows
+        .iter()
+        .map(|&v| (0..3).map(|ch| (fitted[v][ch] - colours[v][ch]).powi(2)).sum::<f64>())
+        .sum::<f64>()
+        / m as f64)
+        .sqrt();
+    Ok(ColourFit {
+        coefficients: beta,
+        colours: fitted,
+        rms_residual: rms,
     })
 }

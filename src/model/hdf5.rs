@@ -11,14 +11,16 @@
 //! | `/shape/representer/points` | (3, n) f32 | the mean's points, one per column |
 //! | `/shape/representer/cells` | (3, f) u32 | triangles, one per column |
 //! | `/expression/model/...`, `/expression/representer/...` | as above | expression offsets (mean offset, basis, variances) |
-//! | `/color/model/...`, `/color/representer/...` | as above | vertex colour, RGB in [0, 1]: a uniform grey with no components (models here have no colour) |
+//! | `/color/model/...`, `/color/representer/...` | as above | vertex colour, RGB in [0, 1]: the model's colour PCA, or for a model without colour a uniform grey with no components |
 //! | `/version/majorVersion`, `/version/minorVersion` | scalar i32 | 0, 9 |
 //! | `/metadata/morphface/landmarks` | (l,) i32 | this library's landmark vertices |
 //!
-//! `/metadata/morphface` also carries the attributes `provenance` and
-//! `expression_labels` (one per line). Files from elsewhere without an
-//! expression group import with an empty expression subspace; without
-//! this library's metadata, with no landmarks.
+//! `/metadata/morphface` also carries the attributes `provenance`,
+//! `expression_labels` (one per line) and `colour` (`"none"` when the grey
+//! colour model stands in for a model without colour, which then imports
+//! without one). Files from elsewhere without an expression group import
+//! with an empty expression subspace; without this library's metadata,
+//! with no landmarks; their colour model, when they have one, is read.
 
 use super::morphable::{ModelError, MorphableModel, Subspace};
 use crate::io::IoError;
@@ -76,12 +78,13 @@ fn write_file(model: &MorphableModel, path: &Path) -> Result<(), ModelError> {
         write_representer(&group, &points, &cells, n, model.triangles.len(), path)?;
     }
     // Every BFM 2017 file has a colour model, and readers (eos's conversion
-    // recipe, Scalismo-faces, the Basel viewer) open it unconditionally. This
-    // library's models have no colour yet: a uniform mid grey (RGB in [0, 1])
-    // with no components, which draws the same for every coefficient vector.
-    let colour = Subspace::empty(vec![NO_COLOUR; 3 * n]);
+    // recipe, Scalismo-faces, the Basel viewer) open it unconditionally. A
+    // model without colour gets a uniform mid grey (RGB in [0, 1]) with no
+    // components, which draws the same for every coefficient vector.
+    let grey = Subspace::empty(vec![NO_COLOUR; 3 * n]);
+    let colour = model.colour.as_ref().unwrap_or(&grey);
     let group = file.create_group("color").map_err(err("color"))?;
-    write_subspace(&group, &colour, path)?;
+    write_subspace(&group, colour, path)?;
     let representer = write_representer(&group, &points, &cells, n, model.triangles.len(), path)?;
     write_text_attr(&representer, "colorspace", "RGB", path)?;
     let version = file.create_group("version").map_err(err("version"))?;
@@ -106,6 +109,10 @@ fn write_file(model: &MorphableModel, path: &Path) -> Result<(), ModelError> {
     for (key, value) in [
         ("provenance", model.provenance.clone()),
         ("expression_labels", model.expression_labels.join("\n")),
+        (
+            "colour",
+            if model.colour.is_some() { "pca" } else { "none" }.to_string(),
+        ),
     ] {
         write_text_attr(&meta, key, &value, path)?;
     }
@@ -301,6 +308,18 @@ pub fn import_bfm2017(path: impl AsRef<Path>) -> Result<MorphableModel, ModelErr
             .unwrap_or_default()
     };
     let labels = text("expression_labels");
+    let colour = if text("colour") != "none" && file.group("color").is_ok() {
+        let c = read_subspace("color")?;
+        if c.dimension() != d {
+            return Err(bad(
+                "color/model/mean",
+                format!("{} values, the shape mean {d}", c.dimension()),
+            ));
+        }
+        Some(c)
+    } else {
+        None
+    };
     let provenance = text("provenance");
     let model = MorphableModel {
         identity,
@@ -313,6 +332,7 @@ pub fn import_bfm2017(path: impl AsRef<Path>) -> Result<MorphableModel, ModelErr
         } else {
             provenance
         },
+        colour,
     };
     model.validate()?;
     Ok(model)

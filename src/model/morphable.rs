@@ -11,6 +11,11 @@
 //! the neutral face of identity α_id. Units are those of the training
 //! meshes (the ICT import is in centimetres).
 //!
+//! An optional third PCA, of per-vertex colour (the paper's future work),
+//! `C = mean_col + U_col diag(σ_col) α_col`, RGB in [0, 1] per vertex
+//! (linear in the file's 8-bit values: 0 is 0, 1 is 255), learnt from the
+//! neutral faces' colours: albedo belongs to the identity, not the expression.
+//!
 //! The native file is a NumPy `.npz` archive (format version
 //! [`FORMAT_VERSION`]) with these arrays, `n` vertices, `d = 3n`:
 //!
@@ -29,14 +34,21 @@
 //! | `landmarks` | (l,) | i64 | landmark vertex indices (iBUG 68 for ICT) |
 //! | `expression_labels` | (e,) | unicode | expressions of the training set |
 //! | `provenance` | (1,) | unicode | how the model was made |
+//! | `colour_mean` | (n, 3) | f64 | optional: mean colour, RGB in [0, 1] |
+//! | `colour_basis` | (k_col, n, 3) | f32 | optional: orthonormal directions |
+//! | `colour_variance` | (k_col,) | f64 | optional: eigenvalues |
+//! | `colour_noise_variance` | (1,) | f64 | optional: PPCA noise variance |
+//!
+//! The colour arrays are absent from models without colour; readers that
+//! predate them ignore them.
 //!
 //! Bases are stored as f32 (the precision of the meshes they come from) and
 //! re-orthonormalised in f64 on load.
 
 use super::ict::IctModel;
 use crate::io::IoError;
-use crate::io::npz::{NpyData, read_array, read_strings, write_npz};
-use crate::mesh::TriMesh;
+use crate::io::npz::{NpyData, has_array, read_array, read_strings, write_npz};
+use crate::mesh::{TriMesh, rgba_from_unit};
 use faer::{Mat, MatRef};
 use nalgebra::Point3;
 use rand::SeedableRng;
@@ -182,11 +194,15 @@ impl Subspace {
     }
 }
 
-/// Identity and expression coefficients, in standard-deviation units.
+/// Identity, expression and colour coefficients, in standard-deviation units.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Coefficients {
     pub identity: Vec<f64>,
     pub expression: Vec<f64>,
+    /// Colour coefficients (empty: the mean colour; models without colour
+    /// take none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub colour: Vec<f64>,
 }
 
 impl Coefficients {
@@ -204,14 +220,17 @@ impl Coefficients {
         Coefficients {
             identity: mix(&self.identity, &other.identity),
             expression: mix(&self.expression, &other.expression),
+            colour: mix(&self.colour, &other.colour),
         }
     }
 
-    /// This face's expression on `identity`'s face (expression transfer).
+    /// This face's expression on `identity`'s face (expression transfer;
+    /// the colour, a property of the person, comes with the identity).
     pub fn with_identity_of(&self, identity: &Coefficients) -> Coefficients {
         Coefficients {
             identity: identity.identity.clone(),
             expression: self.expression.clone(),
+            colour: identity.colour.clone(),
         }
     }
 }
@@ -230,6 +249,9 @@ pub struct MorphableModel {
     pub expression_labels: Vec<String>,
     /// Free text: source data, options, date.
     pub provenance: String,
+    /// Per-vertex colour subspace (`3n` values, RGB in [0, 1]), when the
+    /// model was built from coloured faces or read with one.
+    pub colour: Option<Subspace>,
 }
 
 impl MorphableModel {
@@ -244,7 +266,8 @@ impl MorphableModel {
         if d == 0 || d % 3 != 0 {
             return bad(format!("the mean has {d} values, not a positive multiple of 3"));
         }
-        for (name, s) in [("identity", &self.identity), ("expression", &self.expression)] {
+        let parts = [("identity", &self.identity), ("expression", &self.expression)];
+        for (name, s) in parts.into_iter().chain(self.colour.as_ref().map(|c| ("colour", c))) {
             if s.dimension() != d {
                 return bad(format!(
                     "the {name} mean has {} values, the identity mean {d}",
@@ -276,17 +299,7 @@ impl MorphableModel {
 
     /// The face with coefficients `c` (shorter vectors: the remaining coefficients are 0).
     pub fn instance(&self, c: &Coefficients) -> Result<Vec<Point3<f64>>, ModelError> {
-        for (what, got, max) in [
-            ("identity", c.identity.len(), self.identity.components()),
-            ("expression", c.expression.len(), self.expression.components()),
-        ] {
-            if got > max {
-                return Err(ModelError::TooManyCoefficients { what, got, max });
-            }
-        }
-        if c.identity.iter().chain(&c.expression).any(|x| !x.is_finite()) {
-            return Err(ModelError::Invalid("a coefficient is not finite".into()));
-        }
+        self.check_coefficients(c)?;
         let mut x = self.identity.mean.clone();
         x.iter_mut().zip(&self.expression.mean).for_each(|(a, b)| *a += b);
         self.identity.add_combination(&c.identity, &mut x);
@@ -294,9 +307,46 @@ impl MorphableModel {
         Ok(to_points(&x))
     }
 
-    /// [`instance`](Self::instance) as a mesh.
+    fn check_coefficients(&self, c: &Coefficients) -> Result<(), ModelError> {
+        let colour_max = self.colour.as_ref().map_or(0, Subspace::components);
+        for (what, got, max) in [
+            ("identity", c.identity.len(), self.identity.components()),
+            ("expression", c.expression.len(), self.expression.components()),
+            ("colour", c.colour.len(), colour_max),
+        ] {
+            if got > max {
+                return Err(ModelError::TooManyCoefficients { what, got, max });
+            }
+        }
+        if c.identity
+            .iter()
+            .chain(&c.expression)
+            .chain(&c.colour)
+            .any(|x| !x.is_finite())
+        {
+            return Err(ModelError::Invalid("a coefficient is not finite".into()));
+        }
+        Ok(())
+    }
+
+    /// The per-vertex colour (RGB in [0, 1], not clamped) of coefficients
+    /// `c.colour`, or `None` when the model has no colour.
+    pub fn colour_instance(&self, c: &Coefficients) -> Result<Option<Vec<[f64; 3]>>, ModelError> {
+        self.check_coefficients(c)?;
+        Ok(self.colour.as_ref().map(|s| {
+            let mut x = s.mean.clone();
+            s.add_combination(&c.colour, &mut x);
+            x.chunks_exact(3).map(|v| [v[0], v[1], v[2]]).collect()
+        }))
+    }
+
+    /// [`instance`](Self::instance) as a mesh, with vertex colours when the model has colour.
     pub fn mesh(&self, c: &Coefficients) -> Result<TriMesh, ModelError> {
-        Ok(TriMesh::new(self.instance(c)?, self.triangles.clone()))
+        let mut mesh = TriMesh::new(self.instance(c)?, self.triangles.clone());
+        mesh.colors = self
+            .colour_instance(c)?
+            .map(|rgb| rgb.iter().map(|&v| rgba_from_unit(v)).collect());
+        Ok(mesh)
     }
 
     /// The landmark positions of the face with coefficients `c`.
@@ -312,13 +362,26 @@ impl MorphableModel {
         let mut draw = |k: usize| -> Vec<f64> { (0..k).map(|_| StandardNormal.sample(&mut rng)).collect() };
         let identity = draw(self.identity.components());
         let expression = draw(self.expression.components());
-        Coefficients { identity, expression }
+        // Drawn last: a model's shape samples do not change with its colour.
+        let colour = draw(self.colour.as_ref().map_or(0, Subspace::components));
+        Coefficients {
+            identity,
+            expression,
+            colour,
+        }
     }
 
     /// Keeps the first `identity` and `expression` components.
     pub fn truncate(&mut self, identity: usize, expression: usize) {
         self.identity.truncate(identity);
         self.expression.truncate(expression);
+    }
+
+    /// Keeps the first `k` colour components (no effect without colour).
+    pub fn truncate_colour(&mut self, k: usize) {
+        if let Some(c) = self.colour.as_mut() {
+            c.truncate(k);
+        }
     }
 
     /// The ICT face model as a morphable model: its neutral face as the
@@ -366,6 +429,7 @@ impl MorphableModel {
                 ict.identity.len(),
                 ict.expressions.len()
             ),
+            colour: None,
         })
     }
 
@@ -379,56 +443,71 @@ impl MorphableModel {
         let triangles: Vec<i64> = self.triangles.iter().flatten().map(|&i| i as i64).collect();
         let landmarks: Vec<i64> = self.landmarks.iter().map(|&i| i as i64).collect();
         let provenance = [self.provenance.clone()];
-        write_npz(
-            path.as_ref(),
-            &[
-                ("format_version", vec![1], NpyData::I64(&[FORMAT_VERSION])),
-                ("mean", vec![n, 3], NpyData::F64(&self.identity.mean)),
+        let colour_basis = self.colour.as_ref().map(|c| f32s(&c.basis));
+        let mut arrays = vec![
+            ("format_version", vec![1], NpyData::I64(&[FORMAT_VERSION])),
+            ("mean", vec![n, 3], NpyData::F64(&self.identity.mean)),
+            (
+                "identity_basis",
+                vec![self.identity.components() as u64, n, 3],
+                NpyData::F32(&id_basis),
+            ),
+            (
+                "identity_variance",
+                vec![self.identity.components() as u64],
+                NpyData::F64(&self.identity.variances),
+            ),
+            (
+                "identity_noise_variance",
+                vec![1],
+                NpyData::F64(std::slice::from_ref(&self.identity.noise_variance)),
+            ),
+            ("expression_mean", vec![n, 3], NpyData::F64(&self.expression.mean)),
+            (
+                "expression_basis",
+                vec![self.expression.components() as u64, n, 3],
+                NpyData::F32(&ex_basis),
+            ),
+            (
+                "expression_variance",
+                vec![self.expression.components() as u64],
+                NpyData::F64(&self.expression.variances),
+            ),
+            (
+                "expression_noise_variance",
+                vec![1],
+                NpyData::F64(std::slice::from_ref(&self.expression.noise_variance)),
+            ),
+            (
+                "triangles",
+                vec![self.triangles.len() as u64, 3],
+                NpyData::I64(&triangles),
+            ),
+            ("landmarks", vec![landmarks.len() as u64], NpyData::I64(&landmarks)),
+            (
+                "expression_labels",
+                vec![self.expression_labels.len() as u64],
+                NpyData::Str(&self.expression_labels),
+            ),
+            ("provenance", vec![1], NpyData::Str(&provenance)),
+        ];
+        if let (Some(c), Some(basis)) = (&self.colour, &colour_basis) {
+            arrays.extend([
+                ("colour_mean", vec![n, 3], NpyData::F64(&c.mean)),
+                ("colour_basis", vec![c.components() as u64, n, 3], NpyData::F32(basis)),
                 (
-                    "identity_basis",
-                    vec![self.identity.components() as u64, n, 3],
-                    NpyData::F32(&id_basis),
+                    "colour_variance",
+                    vec![c.components() as u64],
+                    NpyData::F64(&c.variances),
                 ),
                 (
-                    "identity_variance",
-                    vec![self.identity.components() as u64],
-                    NpyData::F64(&self.identity.variances),
-                ),
-                (
-                    "identity_noise_variance",
+                    "colour_noise_variance",
                     vec![1],
-                    NpyData::F64(&[self.identity.noise_variance]),
+                    NpyData::F64(std::slice::from_ref(&c.noise_variance)),
                 ),
-                ("expression_mean", vec![n, 3], NpyData::F64(&self.expression.mean)),
-                (
-                    "expression_basis",
-                    vec![self.expression.components() as u64, n, 3],
-                    NpyData::F32(&ex_basis),
-                ),
-                (
-                    "expression_variance",
-                    vec![self.expression.components() as u64],
-                    NpyData::F64(&self.expression.variances),
-                ),
-                (
-                    "expression_noise_variance",
-                    vec![1],
-                    NpyData::F64(&[self.expression.noise_variance]),
-                ),
-                (
-                    "triangles",
-                    vec![self.triangles.len() as u64, 3],
-                    NpyData::I64(&triangles),
-                ),
-                ("landmarks", vec![landmarks.len() as u64], NpyData::I64(&landmarks)),
-                (
-                    "expression_labels",
-                    vec![self.expression_labels.len() as u64],
-                    NpyData::Str(&self.expression_labels),
-                ),
-                ("provenance", vec![1], NpyData::Str(&provenance)),
-            ],
-        )?;
+            ]);
+        }
+        write_npz(path.as_ref(), &arrays)?;
         Ok(())
     }
 
@@ -512,6 +591,11 @@ impl MorphableModel {
         };
         let identity = subspace("identity", mean.data)?;
         let expression = subspace("expression", get("expression_mean")?.data)?;
+        let colour = if has_array(path, "colour_mean")? {
+            Some(subspace("colour", get("colour_mean")?.data)?)
+        } else {
+            None
+        };
         let index = |name: &str| -> Result<Vec<u32>, ModelError> {
             get(name)?
                 .data
@@ -536,6 +620,7 @@ impl MorphableModel {
             landmarks: index("landmarks")?,
             expression_labels: read_strings(path, "expression_labels")?,
             provenance: read_strings(path, "provenance")?.into_iter().next().unwrap_or_default(),
+            colour,
         };
         model.validate()?;
         Ok(model)

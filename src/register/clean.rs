@@ -14,6 +14,8 @@ use nalgebra::Point3;
 pub struct PreparedScan {
     /// The scan's surface after resampling, cleaning and orienting.
     pub surface: SurfaceIndex,
+    /// The colours of `surface`'s vertices, when the scan has colours.
+    pub colours: Option<Vec<crate::mesh::Rgba>>,
     /// Triangles after resampling, before cleaning (the scan's own count
     /// when it was not resampled).
     pub triangles_resampled: usize,
@@ -35,8 +37,16 @@ pub fn prepare_scan(
         .scan_resolution
         .and_then(|k| crate::mesh::resample::resample_to_edge(scan, k * aligned.edge))
     {
-        Some(resampled) => TriMesh::new(resampled.positions, resampled.triangles),
-        None => TriMesh::new(scan.positions.clone(), scan.triangles.clone()),
+        // Colours follow the vertices (resampling keeps input vertices);
+        // the other attributes are not used.
+        Some(resampled) => TriMesh {
+            colors: resampled.colors,
+            ..TriMesh::new(resampled.positions, resampled.triangles)
+        },
+        None => TriMesh {
+            colors: scan.colors.clone(),
+            ..TriMesh::new(scan.positions.clone(), scan.triangles.clone())
+        },
     };
     let triangles_resampled = work.triangle_count();
     let template_surface = SurfaceIndex::new(&aligned.mesh).map_err(RegisterError::Template)?;
@@ -50,6 +60,7 @@ pub fn prepare_scan(
     let triangles_reoriented = orient_scan(&mut work, &aligned.mesh, &template_surface)?;
     Ok(PreparedScan {
         surface: SurfaceIndex::new(&work).map_err(RegisterError::Scan)?,
+        colours: work.colors.take(),
         triangles_resampled,
         vertices_removed,
         triangles_reoriented,

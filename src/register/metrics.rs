@@ -14,6 +14,8 @@ use nalgebra::{Point3, Vector3};
 /// The measured result.
 pub struct Measured {
     pub corresponded: Vec<bool>,
+    /// Per vertex, its closest point on the scan.
+    pub closest: Vec<Option<crate::spatial::SurfaceHit>>,
     pub distances: Vec<f64>,
     pub metrics: Metrics,
 }
@@ -49,9 +51,8 @@ pub fn measure(input: &MeasureInput, result: &TriMesh) -> Measured {
         input.previous,
     );
     let corresponded: Vec<bool> = corr.iter().map(|c| c.status == Status::Accepted).collect();
-    let distances: Vec<f64> = input
-        .scan
-        .closest_points(v, f64::INFINITY)
+    let closest = input.scan.closest_points(v, f64::INFINITY);
+    let distances: Vec<f64> = closest
         .iter()
         .map(|h| h.map_or(f64::INFINITY, |h| h.distance))
         .collect();
@@ -85,6 +86,7 @@ pub fn measure(input: &MeasureInput, result: &TriMesh) -> Measured {
     let iod = input.iod;
     Measured {
         corresponded,
+        closest,
         distances,
         metrics: Metrics {
             iod,

@@ -26,10 +26,12 @@
 //!    one sparse Cholesky factor, three right-hand sides, the symbolic
 //!    analysis done once per registration. [`Method::Nicp`] is Amberg's
 //!    optimal-step NICP ([`nicp`]) on the same data terms.
-//! 6. [`metrics`]: correspondences, distances and the paper's errors.
+//! 6. [`metrics`]: correspondences, distances and the paper's errors;
+//!    [`colour`]: the scan's colour carried to the result.
 
 pub mod align;
 pub mod clean;
+pub mod colour;
 pub mod constraints;
 pub mod detect;
 pub mod fit;
@@ -150,7 +152,10 @@ pub struct Metrics {
 
 /// The result: the template in correspondence with the scan.
 pub struct Registration {
-    /// Template topology, scan frame and units.
+    /// Template topology, scan frame and units; with vertex colours when
+    /// the scan has colours (or an OBJ texture): the scan's colour at the
+    /// corresponded vertices, filled from their neighbours elsewhere
+    /// ([`colour::transfer`]).
     pub mesh: TriMesh,
     /// `v_corresp`: vertices with a valid correspondence at the end (section 5.2).
     pub corresponded: Vec<bool>,
@@ -363,7 +368,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
         schedule,
     };
     let fitted = fit::fit(&problem, &start_mesh, &smoothness, analysed, &mut timings, &mut tick)?;
-    let mesh = TriMesh::new(fitted.positions, start_mesh.triangles);
+    let mut mesh = TriMesh::new(fitted.positions, start_mesh.triangles);
 
     let t = Instant::now();
     let measured = metrics::measure(
@@ -378,6 +383,13 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
             options: &options,
         },
         &mesh,
+    );
+    mesh.colors = colour::transfer(
+        &mesh,
+        &prepared.surface.mesh().triangles,
+        prepared.colours.as_deref(),
+        &measured.closest,
+        &measured.corresponded,
     );
     timings.correspondences += t.elapsed().as_secs_f64();
     timings.total = t_start.elapsed().as_secs_f64();

@@ -54,6 +54,9 @@ pub struct RenderOptions<'a> {
     /// Rotation about the horizontal (x) axis, degrees (positive: from above).
     pub pitch_deg: f64,
     pub colouring: Option<ScalarColouring<'a>>,
+    /// Without a scalar colouring, draw the mesh's vertex colours (when it
+    /// has them) instead of a uniform skin tone.
+    pub vertex_colours: bool,
     pub background: [u8; 3],
     /// Frame these points instead of the mesh's own (shared framing keeps
     /// side-by-side panels at one scale); `None`: the mesh's vertices.
@@ -68,6 +71,7 @@ impl Default for RenderOptions<'_> {
             yaw_deg: 0.0,
             pitch_deg: 0.0,
             colouring: None,
+            vertex_colours: true,
             background: [255, 255, 255],
             frame: None,
         }
@@ -121,6 +125,7 @@ pub fn render(mesh: &TriMesh, options: &RenderOptions) -> Image {
         .into_iter()
         .map(|n| rotation * n)
         .collect();
+    let albedo = mesh.colors.as_deref().filter(|_| options.vertex_colours);
     let mut depth = vec![f64::NEG_INFINITY; w * h];
     let light = Vector3::new(0.3, 0.4, 1.0).normalize();
     for t in &mesh.triangles {
@@ -167,7 +172,15 @@ pub fn render(mesh: &TriMesh, options: &RenderOptions) -> Image {
                             [150.0, 150.0, 150.0]
                         }
                     }
-                    None => [222.0, 200.0, 185.0],
+                    None => match albedo {
+                        Some(col) => {
+                            let k = |i: usize| {
+                                l0 * f64::from(col[a][i]) + l1 * f64::from(col[b][i]) + l2 * f64::from(col[c][i])
+                            };
+                            [k(0), k(1), k(2)]
+                        }
+                        None => [222.0, 200.0, 185.0],
+                    },
                 };
                 let shade = if shade.is_finite() { shade } else { 0.25 };
                 for k in 0..3 {
@@ -215,5 +228,34 @@ mod tests {
         let right = &img.rgb[3 * (50 * 100 + 92)..3 * (50 * 100 + 92) + 3];
         assert!(left[2] > left[1], "low values are blue: {left:?}");
         assert!(right[1] > right[2], "high values are yellow-green: {right:?}");
+    }
+
+    #[test]
+    fn vertex_colours_are_the_albedo_unless_turned_off() {
+        let mut mesh = crate::mesh::test_meshes::grid(20, |_, _| 0.0);
+        mesh.colors = Some(
+            mesh.positions
+                .iter()
+                .map(|p| if p.x < 10.0 { [255, 0, 0, 255] } else { [0, 0, 255, 255] })
+                .collect(),
+        );
+        let draw = |vertex_colours| {
+            render(
+                &mesh,
+                &RenderOptions {
+                    width: 100,
+                    height: 100,
+                    vertex_colours,
+                    ..Default::default()
+                },
+            )
+        };
+        let img = draw(true);
+        let pixel = |img: &Image, x: usize| img.rgb[3 * (50 * 100 + x)..3 * (50 * 100 + x) + 3].to_vec();
+        let (left, right) = (pixel(&img, 15), pixel(&img, 85));
+        assert!(left[0] > 150 && left[1] == 0 && left[2] == 0, "red half: {left:?}");
+        assert!(right[2] > 150 && right[0] == 0 && right[1] == 0, "blue half: {right:?}");
+        let plain = pixel(&draw(false), 15);
+        assert!(plain[1] > 100, "the skin tone without vertex colours: {plain:?}");
     }
 }

@@ -7,6 +7,10 @@
 //!
 //! Deterministic for a given spec (seeded generator).
 
+mod albedo;
+
+pub use albedo::synthetic_albedo;
+
 use crate::mesh::TriMesh;
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
 use crate::model::ict::{Expression, IctModel};
@@ -76,6 +80,9 @@ pub struct ScanSpec {
     /// bumps and dents (15-35 mm wide) along the skin normal, applied to
     /// the true face, so a linear prior cannot reproduce the truth exactly.
     pub detail_mm: f64,
+    /// Colour the scan with the [`synthetic_albedo`] of this person (vertex
+    /// colours; points on occluders a dark grey); `None`: no colour.
+    pub colour_seed: Option<u64>,
     pub seed: u64,
 }
 
@@ -96,6 +103,7 @@ impl Default for ScanSpec {
             crop_radius_mm: None,
             landmark_noise_mm: 0.0,
             detail_mm: 0.0,
+            colour_seed: None,
             seed: 1,
         }
     }
@@ -123,6 +131,9 @@ pub struct SimulatedScan {
     pub visible: Vec<bool>,
     /// Inter-ocular distance of the true face, in `spec.unit`.
     pub iod: f64,
+    /// The true colour of every template vertex (RGB in [0, 1]) when
+    /// `spec.colour_seed` is set.
+    pub colours: Option<Vec<[f64; 3]>>,
     pub spec: ScanSpec,
 }
 
@@ -553,6 +564,10 @@ pub fn simulate(model: &IctModel, spec: &ScanSpec) -> SimulatedScan {
             visible[v] &= h.is_some();
         }
     }
+    let colours = spec.colour_seed.map(|s| synthetic_albedo(model, s));
+    if let Some(albedo) = &colours {
+        scan.colors = Some(colour_scan(&scan, &face, albedo, 1.5 + 3.0 * spec.noise_mm));
+    }
     let lm_noise = Normal::new(0.0, spec.landmark_noise_mm.max(0.0)).expect("finite noise");
     let landmarks: Vec<Point3<f64>> = model
         .landmarks
@@ -576,6 +591,30 @@ pub fn simulate(model: &IctModel, spec: &ScanSpec) -> SimulatedScan {
         landmarks: landmarks.iter().map(scale).collect(),
         truth: face_pts.iter().map(scale).collect(),
         visible,
+        colours,
         spec: spec.clone(),
     }
+}
+
+/// Each scan point's colour: the albedo at its closest point on the true
+/// face when within `tolerance` (mm), else (occluders, spikes) a dark grey.
+fn colour_scan(scan: &TriMesh, face: &TriMesh, albedo: &[[f64; 3]], tolerance: f64) -> Vec<crate::mesh::Rgba> {
+    const OTHER: [f64; 3] = [0.22, 0.22, 0.25];
+    let Ok(index) = crate::spatial::SurfaceIndex::new(face) else {
+        return vec![crate::mesh::rgba_from_unit(OTHER); scan.vertex_count()];
+    };
+    index
+        .closest_points(&scan.positions, tolerance)
+        .iter()
+        .map(|hit| {
+            let rgb = match hit {
+                Some(h) => {
+                    let t = face.triangles[h.triangle as usize];
+                    [0, 1, 2].map(|c| (0..3).map(|k| h.barycentric[k] * albedo[t[k] as usize][c]).sum())
+                }
+                None => OTHER,
+            };
+            crate::mesh::rgba_from_unit(rgb)
+        })
+        .collect()
 }

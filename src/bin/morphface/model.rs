@@ -7,7 +7,7 @@ use super::{Result, load};
 use morphface::io::{self, WriteOptions};
 use morphface::mesh::TriMesh;
 use morphface::model::build::TrainingFace;
-use morphface::model::fit::{FitOptions, ModelFit, fit_mesh};
+use morphface::model::fit::{FitOptions, ModelFit, fit_colour, fit_mesh};
 use morphface::model::morphable::{ModelError, MorphableModel};
 use nalgebra::Point3;
 use serde::Serialize;
@@ -61,6 +61,16 @@ pub(crate) fn mesh_loader(
     }
 }
 
+/// Reads the vertex colours of training mesh `i` (RGB in [0, 1]), `None` without.
+pub(crate) fn colour_loader(
+    meshes: &[PathBuf],
+) -> impl Fn(usize) -> std::result::Result<Option<Vec<[f64; 3]>>, ModelError> + Sync + '_ {
+    move |i| {
+        let m = io::read_mesh(&meshes[i]).map_err(ModelError::Io)?;
+        Ok(m.colors.map(|c| c.into_iter().map(morphface::mesh::rgb_unit).collect()))
+    }
+}
+
 pub(crate) fn landmarks_for(vertex_count: usize, path: Option<&Path>) -> Result<Vec<u32>> {
     match path {
         Some(p) => morphface::io::landmarks::read_vertex_indices(p).map_err(|e| e.to_string()),
@@ -110,6 +120,10 @@ pub(crate) struct FitReport<'a> {
     vertices: usize,
     coefficients: &'a morphface::model::morphable::Coefficients,
     rms_residual: f64,
+    /// RMS colour difference at the observed vertices (RGB in [0, 1]), when
+    /// the model has colour and the mesh vertex colours.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    colour_rms_residual: Option<f64>,
     noise_sd: f64,
     pose_scale: f64,
     pose_rotation: [[f64; 3]; 3],
@@ -145,7 +159,7 @@ pub(crate) fn fit(a: FitRequest) -> Result<()> {
         ..FitOptions::default()
     };
     let t_fit = std::time::Instant::now();
-    let (fit, positions): (ModelFit, Vec<Point3<f64>>) = match a.reconstruct_blend_rings {
+    let (mut fit, positions): (ModelFit, Vec<Point3<f64>>) = match a.reconstruct_blend_rings {
         Some(rings) => {
             let all: Vec<u32> = (0..mesh.vertex_count() as u32).collect();
             let r = morphface::apps::reconstruct_occluded(
@@ -165,8 +179,24 @@ pub(crate) fn fit(a: FitRequest) -> Result<()> {
             (f, p)
         }
     };
+    // The colour, when both the model and the mesh have it, fitted at the same vertices.
+    let colour_fit = match (&model.colour, &mesh.colors) {
+        (Some(_), Some(c)) => {
+            let rgb: Vec<[f64; 3]> = c.iter().map(|&k| morphface::mesh::rgb_unit(k)).collect();
+            Some(fit_colour(&model, &rgb, observed.as_deref(), None).map_err(|e| format!("colour fit failed: {e}"))?)
+        }
+        _ => None,
+    };
     let fit_seconds = t_fit.elapsed().as_secs_f64();
-    let out_mesh = TriMesh::new(positions, model.triangles.clone());
+    let mut out_mesh = TriMesh::new(positions, model.triangles.clone());
+    out_mesh.colors = match &colour_fit {
+        Some(f) => Some(f.colours.iter().map(|&c| morphface::mesh::rgba_from_unit(c)).collect()),
+        // The model's mean colour when the mesh has none.
+        None => model.mesh(&fit.coefficients).map_err(|e| e.to_string())?.colors,
+    };
+    if let Some(f) = &colour_fit {
+        fit.coefficients.colour.clone_from(&f.coefficients);
+    }
     io::write_mesh(a.out, &out_mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
     if let Some(p) = a.uncertainty {
         let text: String = fit.vertex_sd.iter().map(|s| format!("{s}\n")).collect();
@@ -193,6 +223,7 @@ pub(crate) fn fit(a: FitRequest) -> Result<()> {
         vertices: n,
         coefficients: &fit.coefficients,
         rms_residual: fit.rms_residual,
+        colour_rms_residual: colour_fit.as_ref().map(|f| f.rms_residual),
         noise_sd: fit.noise_sd,
         pose_scale: fit.pose.scale,
         pose_rotation: [0, 1, 2].map(|i| [0, 1, 2].map(|j| r[(i, j)])),

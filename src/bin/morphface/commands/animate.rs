@@ -54,6 +54,7 @@ pub fn animate(model_path: &Path, face: &Path, expression: &Path, frames: usize,
     let start = morphface::model::morphable::Coefficients {
         identity: person.coefficients.identity.clone(),
         expression: Vec::new(),
+        colour: person.coefficients.colour.clone(),
     };
     let end = expr.coefficients.with_identity_of(&person.coefficients);
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;

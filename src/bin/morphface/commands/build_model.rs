@@ -1,8 +1,8 @@
 //! `morphface build-model`.
 
-use crate::model::{landmarks_for, mesh_loader, read_manifest, write_json};
+use crate::model::{colour_loader, landmarks_for, mesh_loader, read_manifest, write_json};
 use crate::{Result, load};
-use morphface::model::build::{BuildOptions, PcaMethod, Truncation, build_model};
+use morphface::model::build::{BuildOptions, ColourReport, PcaMethod, Truncation, build_colour_model, build_model};
 use std::path::{Path, PathBuf};
 
 /// `morphface build-model`.
@@ -17,6 +17,10 @@ pub(crate) struct BuildModelArgs {
     identity_components: usize,
     #[arg(long, default_value_t = 40)]
     expression_components: usize,
+    /// Components of the colour PCA, learnt from the neutral faces' vertex
+    /// colours when at least two have them (0: no colour model).
+    #[arg(long, default_value_t = 40)]
+    colour_components: usize,
     /// Keep the fewest components that retain this fraction of the variance instead of a count.
     #[arg(long)]
     retained_variance: Option<f64>,
@@ -48,6 +52,7 @@ impl BuildModelArgs {
             out,
             identity_components,
             expression_components,
+            colour_components,
             retained_variance,
             method,
             landmarks,
@@ -61,6 +66,7 @@ impl BuildModelArgs {
             out: &out,
             identity_components,
             expression_components,
+            colour_components,
             retained_variance,
             method: &method,
             landmarks: landmarks.as_deref(),
@@ -78,6 +84,7 @@ pub struct BuildRequest<'a> {
     pub out: &'a Path,
     pub identity_components: usize,
     pub expression_components: usize,
+    pub colour_components: usize,
     pub retained_variance: Option<f64>,
     pub method: &'a str,
     pub landmarks: Option<&'a Path>,
@@ -112,6 +119,7 @@ fn build(a: BuildRequest) -> Result<()> {
     let options = BuildOptions {
         identity: truncation(a.identity_components),
         expression: truncation(a.expression_components),
+        colour: truncation(a.colour_components),
         method,
         memory_budget: a.memory_budget,
         alignment: match a.align {
@@ -124,8 +132,19 @@ fn build(a: BuildRequest) -> Result<()> {
     };
     let landmarks = landmarks_for(first.vertex_count(), a.landmarks)?;
     let loader = mesh_loader(&manifest.meshes, first.triangles.clone());
-    let (model, report) = build_model(&manifest.faces, &loader, first.triangles.clone(), landmarks, &options)
+    let (mut model, report) = build_model(&manifest.faces, &loader, first.triangles.clone(), landmarks, &options)
         .map_err(|e| format!("building the model: {e}"))?;
+    let colour = if a.colour_components > 0 {
+        let load_colour = colour_loader(&manifest.meshes);
+        build_colour_model(&manifest.faces, &load_colour, &options)
+            .map_err(|e| format!("building the colour model: {e}"))?
+    } else {
+        None
+    };
+    let colour_report = colour.map(|(subspace, r)| {
+        model.colour = Some(subspace);
+        r
+    });
     model.save(a.out).map_err(|e| e.to_string())?;
     if let Some(p) = a.plot {
         use morphface::model::evaluate::compactness;
@@ -159,5 +178,32 @@ fn build(a: BuildRequest) -> Result<()> {
         report.method,
         report.seconds
     );
-    write_json(a.report, &report, a.json)
+    match &colour_report {
+        Some(c) => eprintln!(
+            "colour: {} components ({:.1} % variance) from {} coloured neutral faces{}",
+            c.components,
+            100.0 * c.retained,
+            c.samples,
+            if c.without_colour > 0 {
+                format!(" ({} without colour left out)", c.without_colour)
+            } else {
+                String::new()
+            }
+        ),
+        None => eprintln!("colour: none (fewer than two neutral faces have vertex colours)"),
+    }
+    #[derive(serde::Serialize)]
+    struct Report<'a> {
+        #[serde(flatten)]
+        shape: &'a morphface::model::build::BuildReport,
+        colour: Option<&'a ColourReport>,
+    }
+    write_json(
+        a.report,
+        &Report {
+            shape: &report,
+            colour: colour_report.as_ref(),
+        },
+        a.json,
+    )
 }

@@ -50,13 +50,14 @@ pub fn sample(model_path: &Path, out: &Path, count: usize, spread: f64, neutral:
         let mut c = model.random_coefficients(seed.wrapping_add(i as u64));
         c.identity.iter_mut().for_each(|x| *x *= spread);
         c.expression.iter_mut().for_each(|x| *x *= spread);
+        c.colour.iter_mut().for_each(|x| *x *= spread);
         if neutral {
             c.expression.clear();
         }
         let mesh = model.mesh(&c).map_err(|e| e.to_string())?;
         let path = out.join(format!("sample_{i:04}.ply"));
         io::write_mesh(&path, &mesh, WriteOptions::default()).map_err(|e| e.to_string())?;
-        files.push(json!({"file": path, "identity": c.identity, "expression": c.expression}));
+        files.push(json!({"file": path, "identity": c.identity, "expression": c.expression, "colour": c.colour}));
     }
     eprintln!("wrote {count} random faces to {}", out.display());
     Ok(json!({"out": out, "count": count, "spread": spread, "neutral": neutral, "seed": seed, "samples": files}))

@@ -86,6 +86,11 @@ struct SynthDefects {
     /// Depth noise along the view ray, standard deviation (mm).
     #[arg(long, default_value_t = 0.15)]
     noise_mm: f64,
+    /// Vertex colours: the person's synthetic albedo (the library's
+    /// `synth::synthetic_albedo`, seeded by --seed, so one person has one
+    /// skin in every expression); truth.ply carries the true colours.
+    #[arg(long)]
+    colour: bool,
 }
 
 #[allow(clippy::too_many_arguments)] // one argument per CLI flag group
@@ -162,13 +167,18 @@ fn synth(
         noise_mm: defects.noise_mm,
         rotation_deg: [5.0, -8.0, 3.0],
         translation_mm: [10.0, -20.0, 400.0],
+        colour_seed: defects.colour.then_some(seed),
         seed,
         ..Default::default()
     };
     let s = simulate(&model, &spec);
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     io::write_mesh(out.join("scan.ply"), &s.scan, WriteOptions::default()).map_err(|e| e.to_string())?;
-    let truth = TriMesh::new(s.truth.clone(), model.neutral.triangles.clone());
+    let mut truth = TriMesh::new(s.truth.clone(), model.neutral.triangles.clone());
+    truth.colors = s
+        .colours
+        .as_ref()
+        .map(|c| c.iter().map(|&k| morphface::mesh::rgba_from_unit(k)).collect());
     io::write_mesh(out.join("truth.ply"), &truth, WriteOptions::default()).map_err(|e| e.to_string())?;
     io::landmarks::write_landmarks_text(out.join("landmarks.txt"), &s.landmarks).map_err(|e| e.to_string())?;
     let visible: String = s
