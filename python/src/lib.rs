@@ -323,6 +323,15 @@ impl Mesh {
         triangles_array(py, &self.inner.triangles)
     }
 
+    /// Vertex colours as an (n, 4) uint8 array (R, G, B, A), or None.
+    #[getter]
+    fn colors<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<u8>>> {
+        self.inner.colors.as_ref().map(|c| {
+            let flat: Vec<u8> = c.iter().flatten().copied().collect();
+            flat.into_pyarray(py).reshape([c.len(), 4]).expect("n x 4 values")
+        })
+    }
+
     #[getter]
     fn vertex_count(&self) -> usize {
         self.inner.vertex_count()
@@ -476,7 +485,11 @@ fn coefficients(
     if let Some(x) = identity.iter().chain(&expression).find(|x| !x.is_finite()) {
         return Err(PyValueError::new_err(format!("coefficients must be finite, got {x}")));
     }
-    Ok(morphface::model::Coefficients { identity, expression })
+    Ok(morphface::model::Coefficients {
+        identity,
+        expression,
+        colour: Vec::new(),
+    })
 }
 
 #[pymethods]
@@ -504,8 +517,12 @@ impl Model {
     /// identity). Components: at most `identity_components` and
     /// `expression_components` (40 + 40, the paper's). `alignment`: `"none"`
     /// (the faces share a frame), `"rigid"` or `"similarity"` (Procrustes).
+    /// `colours`: per face an (n, 3) array of vertex colours in [0, 1] or
+    /// None (Mesh faces bring their own); a colour PCA of at most
+    /// `colour_components` is learnt from the coloured neutral faces when
+    /// there are two or more.
     #[staticmethod]
-    #[pyo3(signature = (faces, identities, expressions, triangles, landmarks, identity_components=40, expression_components=40, alignment="none"))]
+    #[pyo3(signature = (faces, identities, expressions, triangles, landmarks, identity_components=40, expression_components=40, alignment="none", colours=None, colour_components=40))]
     #[allow(clippy::too_many_arguments)]
     fn build(
         py: Python<'_>,
@@ -517,6 +534,8 @@ impl Model {
         identity_components: usize,
         expression_components: usize,
         alignment: &str,
+        colours: Option<Vec<Option<Bound<'_, PyAny>>>>,
+        colour_components: usize,
     ) -> PyResult<Model> {
         if faces.len() != identities.len() || faces.len() != expressions.len() {
             return Err(PyValueError::new_err(format!(
@@ -525,6 +544,34 @@ impl Model {
                 identities.len(),
                 expressions.len()
             )));
+        }
+        // Per face, its vertex colours (an (n, 3) array in [0, 1], or None);
+        // a Mesh face with colours brings its own.
+        let mut face_colours: Vec<Option<Vec<[f64; 3]>>> = vec![None; faces.len()];
+        if let Some(c) = &colours {
+            if c.len() != faces.len() {
+                return Err(PyValueError::new_err(format!(
+                    "{} colour arrays for {} faces: one (or None) per face",
+                    c.len(),
+                    faces.len()
+                )));
+            }
+            for (i, entry) in c.iter().enumerate() {
+                if let Some(a) = entry {
+                    let p = points(a, &format!("colours[{i}]"), false)?;
+                    face_colours[i] = Some(p.iter().map(|q| [q.x, q.y, q.z]).collect());
+                }
+            }
+        }
+        for (i, f) in faces.iter().enumerate() {
+            if let (Ok(m), None) = (f.cast::<Mesh>(), &face_colours[i]) {
+                face_colours[i] = m
+                    .get()
+                    .inner
+                    .colors
+                    .as_ref()
+                    .map(|c| c.iter().map(|&k| morphface::mesh::rgb_unit(k)).collect());
+            }
         }
         let mut shapes = Vec::with_capacity(faces.len());
         for (i, f) in faces.iter().enumerate() {
@@ -563,12 +610,23 @@ impl Model {
         let options = BuildOptions {
             identity: Truncation::Count(identity_components),
             expression: Truncation::Count(expression_components),
+            colour: Truncation::Count(colour_components),
             alignment,
             ..BuildOptions::default()
         };
+        if face_colours.iter().flatten().any(|c| c.len() != n) {
+            return Err(PyValueError::new_err("every colour array needs one row per vertex"));
+        }
         let built = py.detach(|| {
             let load = |i: usize| Ok(shapes[i].clone());
-            morphface::model::build_model(&training, &load, triangles, landmarks, &options)
+            let (mut model, report) = morphface::model::build_model(&training, &load, triangles, landmarks, &options)?;
+            if colour_components > 0 {
+                let load_colour = |i: usize| Ok(face_colours[i].clone());
+                if let Some((c, _)) = morphface::model::build::build_colour_model(&training, &load_colour, &options)? {
+                    model.colour = Some(c);
+                }
+            }
+            Ok::<_, morphface::model::morphable::ModelError>((model, report))
         });
         let (model, _) = check(py, built)?;
         Ok(Model { inner: Arc::new(model) })
@@ -587,6 +645,51 @@ impl Model {
     #[getter]
     fn expression_components(&self) -> usize {
         self.inner.expression.components()
+    }
+
+    /// Components of the colour model (None: the model has no colour).
+    #[getter]
+    fn colour_components(&self) -> Option<usize> {
+        self.inner.colour.as_ref().map(|c| c.components())
+    }
+
+    /// The per-vertex colour (an (n, 3) array, RGB in [0, 1], not clamped)
+    /// of colour coefficients `coefficients` (standard deviations; missing
+    /// ones 0, None: the mean colour). Raises when the model has no colour.
+    #[pyo3(signature = (coefficients=None))]
+    fn colour<'py>(&self, py: Python<'py>, coefficients: Option<Vec<f64>>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let c = morphface::model::Coefficients {
+            colour: coefficients.unwrap_or_default(),
+            ..Default::default()
+        };
+        let rgb = check(py, self.inner.colour_instance(&c))?
+            .ok_or_else(|| PyValueError::new_err("the model has no colour model"))?;
+        let p: Vec<Point3<f64>> = rgb.iter().map(|c| Point3::new(c[0], c[1], c[2])).collect();
+        Ok(points_array(py, &p))
+    }
+
+    /// Colour coefficients fitted to `colours` (an (n, 3) array in [0, 1])
+    /// at the vertices `observed` (all when None), under the model's prior.
+    #[pyo3(signature = (colours, observed=None))]
+    fn fit_colour<'py>(
+        &self,
+        py: Python<'py>,
+        colours: &Bound<'_, PyAny>,
+        observed: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let rgb: Vec<[f64; 3]> = points(colours, "colours", false)?
+            .iter()
+            .map(|p| [p.x, p.y, p.z])
+            .collect();
+        let observed = match observed {
+            Some(o) => Some(indices(o, "observed", 0, self.inner.vertex_count())?),
+            None => None,
+        };
+        let fit = check(
+            py,
+            morphface::model::fit::fit_colour(&self.inner, &rgb, observed.as_deref(), None),
+        )?;
+        Ok(fit.coefficients.into_pyarray(py))
     }
 
     /// Standard deviation of each identity component (data units).

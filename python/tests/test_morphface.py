@@ -203,6 +203,34 @@ def test_model_build_sample_fit_reconstruct(tmp_path):
     # A model is a prior: the same topology as the built-in template.
     r = morphface.register(JAMES, landmarks_of(JAMES_LANDMARKS), prior=model)
     assert r.used_prior
+    assert model.colour_components is None
+
+
+def test_colour_model_build_fit_and_draw(tmp_path):
+    templ = morphface.Template.ict()
+    base = templ.mesh.vertices
+    n = len(base)
+    # Three people whose colours mix two patterns; one expression each (not used by the colour PCA).
+    pattern = np.stack([np.tanh(base[:, 0] / 5), np.tanh(base[:, 1] / 8), np.zeros(n)], axis=1)
+    colours = [np.clip(0.5 + a * pattern, 0, 1) for a in (0.1, -0.2, 0.3)]
+    faces = [base, base + 0.1, base * 1.01, base * 1.01 + 0.1, base - 0.1, base - 0.2]
+    model = morphface.Model.build(faces, ["a", "a", "b", "b", "c", "c"], ["neutral", "smile"] * 3,
+                                  templ.mesh.triangles, np.array([], dtype=np.int64), identity_components=2,
+                                  expression_components=2,
+                                  colours=[colours[0], None, colours[1], None, colours[2], None])
+    # The three colours differ along one pattern: one direction of variation.
+    assert model.colour_components in (1, 2)
+    mean = model.colour()
+    assert mean.shape == (n, 3) and np.allclose(mean, 0.5 + 0.0667 * pattern, atol=1e-3)
+    # A new mix of the patterns, seen at half of the vertices, comes back everywhere.
+    truth = np.clip(0.5 - 0.15 * pattern, 0, 1)
+    seen = np.flatnonzero(base[:, 0] > 0)
+    beta = model.fit_colour(truth, seen)
+    assert np.abs(model.colour(beta) - truth).max() < 0.01
+    # Instances are coloured, and the colour model survives the native file.
+    assert model.sample(identity=[0.5]).colors.shape == (n, 4)
+    model.save(tmp_path / "c.npz")
+    assert morphface.Model.load(tmp_path / "c.npz").colour_components == model.colour_components
 
 
 # --- bad input ------------------------------------------------------------
