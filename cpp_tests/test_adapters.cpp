@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <numeric>
 
@@ -137,6 +138,30 @@ TEST(Adapters, PclCloudsWithoutPolygonsAreTriangulated) {
               MF_ERROR_INVALID_ARGUMENT);
     EXPECT_NE(std::string(mf_last_error_message()).find("10 x 10"), std::string::npos);
     EXPECT_EQ(mf_mesh_from_cloud(morphface::points_view(image), none, 0, 0, nullptr, 0.5, &h), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_EQ(h, nullptr);
+
+    // mf_scan_load's bad input: a status and a message naming the problem, no handle.
+    const auto dir = std::string(::testing::TempDir());
+    EXPECT_EQ(mf_scan_load(nullptr, 0.0, &h), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_scan_load((dir + "no_such_scan.pcd").c_str(), 0.0, &h), MF_ERROR_IO);
+    EXPECT_NE(std::string(mf_last_error_message()).find("no_such_scan.pcd"), std::string::npos);
+    const auto bad = dir + "bad_header.pcd";
+    {
+        std::FILE* f = std::fopen(bad.c_str(), "w");
+        ASSERT_NE(f, nullptr);
+        std::fputs("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\n"
+                   "HEIGHT 1\nPOINTS 7\nDATA ascii\n0 0 0\n1 0 0\n0 1 0\n", f);
+        std::fclose(f);
+    }
+    EXPECT_EQ(mf_scan_load(bad.c_str(), 0.0, &h), MF_ERROR_PARSE);
+    EXPECT_NE(std::string(mf_last_error_message()).find("bad_header.pcd"), std::string::npos);
+    std::remove(bad.c_str());
+    const auto good = dir + "image_for_ratio.pcd";
+    ASSERT_EQ(pcl::io::savePCDFileBinary(good, image), 0);
+    EXPECT_EQ(mf_scan_load(good.c_str(), 0.5, &h), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(mf_last_error_message()).find("max_edge_ratio"), std::string::npos);
+    EXPECT_EQ(mf_scan_load(good.c_str(), 0.0, nullptr), MF_ERROR_NULL_ARGUMENT);
+    std::remove(good.c_str());
     EXPECT_EQ(h, nullptr);
 }
 

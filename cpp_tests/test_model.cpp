@@ -6,6 +6,8 @@
 #include <Eigen/Dense>
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 
@@ -177,6 +179,82 @@ TEST(Model, BuildSaveLoadAndReconstruct) {
     std::printf("  reconstruction of a training face's hidden half: mean %.2e cm\n", hidden / nh);
     EXPECT_LT(hidden / nh, 0.01);
     EXPECT_LT(kept, 1e-9) << "observed vertices far from the seam are kept";
+}
+
+// A colour model from coloured meshes (mf_mesh_set_colors), built by
+// mf_model_build beside the shape PCAs, fitted to half of a new person's
+// vertices (mf_model_fit_colour) and drawn (mf_model_get_colour): in the
+// model's span, the hidden half comes back.
+TEST(Model, ColourModelFromColouredMeshes) {
+    const auto ict = morphface::Model::import_ict(kIct, 0.5);
+    const auto mean_face = ict.instance({}).vertices();
+    const std::size_t n = mean_face.size();
+    // Two colour patterns over the face (left-right and up-down), mixed per person.
+    auto colour_of = [&](double a, double b) {
+        std::vector<double> rgb(3 * n);
+        for (std::size_t v = 0; v < n; ++v) {
+            const double x = std::tanh(mean_face[v][0] / 5.0), y = std::tanh(mean_face[v][1] / 8.0);
+            rgb[3 * v + 0] = 0.6 + 0.15 * a * x + 0.05 * b;
+            rgb[3 * v + 1] = 0.45 + 0.1 * b * y;
+            rgb[3 * v + 2] = 0.4 + 0.05 * a + 0.08 * b * x * y;
+        }
+        return rgb;
+    };
+    auto bytes = [](const std::vector<double>& rgb) {
+        std::vector<std::array<std::uint8_t, 4>> c(rgb.size() / 3);
+        for (std::size_t v = 0; v < c.size(); ++v)
+            for (int k = 0; k < 3; ++k) c[v][k] = static_cast<std::uint8_t>(std::lround(rgb[3 * v + k] * 255.0));
+        for (auto& x : c) x[3] = 255;
+        return c;
+    };
+    std::vector<morphface::Mesh> meshes;
+    std::vector<std::string> ids, exprs;
+    for (int person = 0; person < 8; ++person) {
+        auto c = ict.random_coefficients(200 + person);
+        c.expression.assign(53, 0.0);
+        meshes.push_back(ict.instance(c));
+        meshes.back().set_colors(bytes(colour_of(std::sin(1.3 * person), std::cos(2.1 * person))));
+        ids.push_back("p" + std::to_string(person));
+        exprs.push_back("neutral");
+    }
+    EXPECT_EQ(meshes[0].colors().size(), n);
+    std::vector<const morphface::Mesh*> ptrs;
+    for (auto& m : meshes) ptrs.push_back(&m);
+    const auto built = morphface::Model::build(ptrs, ids, exprs);
+    const auto info = built.info();
+    ASSERT_EQ(info.has_colour, 1u);
+    EXPECT_EQ(info.colour_components, 7u);  // 8 faces: 7 directions
+    // Instances carry the colour.
+    EXPECT_EQ(built.instance({}).colors().size(), n);
+    // A new person, observed on the left half only.
+    const auto truth = colour_of(0.4, -0.7);
+    std::vector<std::uint32_t> observed;
+    for (std::uint32_t v = 0; v < n; ++v)
+        if (mean_face[v][0] > 0.0) observed.push_back(v);
+    double rms = -1;
+    const auto beta = built.fit_colour(truth, observed, &rms);
+    const auto fitted = built.colour(beta);
+    const auto mean = built.colour();
+    double hidden = 0, hidden_mean = 0;
+    std::size_t nh = 0;
+    for (std::uint32_t v = 0; v < n; ++v) {
+        if (mean_face[v][0] > 0.0) continue;
+        for (int k = 0; k < 3; ++k) {
+            hidden += std::abs(fitted[3 * v + k] - truth[3 * v + k]);
+            hidden_mean += std::abs(mean[3 * v + k] - truth[3 * v + k]);
+        }
+        nh += 3;
+    }
+    std::printf("  colour of a new person's hidden half: mean error %.4f (the mean colour %.4f), RMS residual %.4f\n",
+                hidden / nh, hidden_mean / nh, rms);
+    EXPECT_LT(hidden / nh, 0.01);
+    EXPECT_LT(hidden / nh, 0.2 * hidden_mean / nh);
+    // Without colours, the model has none, and the colour calls say so.
+    for (auto& m : meshes) m.set_colors({});
+    const auto plain = morphface::Model::build(ptrs, ids, exprs);
+    EXPECT_EQ(plain.info().has_colour, 0u);
+    std::vector<double> rgb(3 * n);
+    EXPECT_EQ(mf_model_get_colour(plain.get(), nullptr, 0, rgb.data(), rgb.size()), MF_ERROR_UNSUPPORTED);
 }
 
 TEST(Model, BadInputGetsStatusAndMessage) {

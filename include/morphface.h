@@ -384,6 +384,15 @@ typedef struct mf_model_info {
   size_t identity_components;
   size_t expression_components;
   size_t landmarks;
+  /**
+   * Components of the colour model; 0 also when the model has no colour
+   * (see `has_colour`).
+   */
+  size_t colour_components;
+  /**
+   * 1 when the model has a colour model (`mf_model_get_colour`), else 0.
+   */
+  uint32_t has_colour;
 } mf_model_info;
 
 /**
@@ -1013,6 +1022,28 @@ mf_status mf_mesh_get_vertices(const struct mf_mesh *mesh, struct mf_points_buff
 mf_status mf_mesh_set_vertices(struct mf_mesh *mesh, struct mf_points_view vertices);
 
 /**
+ * The vertex colours, 4 bytes (R, G, B, A) per vertex, into `out`
+ * (`count` bytes, at least 4 × the vertex count; NULL: only ask). `has`
+ * (may be NULL) gets 1 when the mesh has colours (a coloured scan, an OBJ
+ * texture, a registration of either, a model instance with colour), else
+ * 0, and nothing is written.
+ *
+ * # Safety
+ * `mesh` a valid handle; `out` NULL or writable for `count` bytes; `has` NULL or writable.
+ */
+mf_status mf_mesh_get_colors(const struct mf_mesh *mesh, uint8_t *out, size_t count, uint32_t *has);
+
+/**
+ * Sets the vertex colours from `rgba`, 4 bytes per vertex (`count`: the
+ * vertex count), or removes them (`rgba` NULL and `count` 0). On error the
+ * mesh is unchanged.
+ *
+ * # Safety
+ * `mesh` a valid handle; `rgba` readable for `4 count` bytes.
+ */
+mf_status mf_mesh_set_colors(struct mf_mesh *mesh, const uint8_t *rgba, size_t count);
+
+/**
  * Copies the triangles into `out` (`count` at least the triangle count).
  *
  * # Safety
@@ -1208,7 +1239,9 @@ mf_status mf_model_build_options_default(struct mf_model_build_options *options)
  * Builds a model from `count` registered meshes in one topology:
  * `identities[i]` names the person of mesh `i`, `expressions[i]` its
  * expression, `"neutral"` marking each identity's neutral face (exactly
- * one). `options` NULL means defaults. The meshes are only read.
+ * one). `options` NULL means defaults. When at least two neutral meshes
+ * have vertex colours, a colour PCA of those (40 components at most) is
+ * built too. The meshes are only read.
  *
  * # Safety
  * `meshes`, `identities`, `expressions` hold `count` valid entries.
@@ -1318,6 +1351,48 @@ mf_status mf_model_instance(const struct mf_model *model,
                             const double *expression,
                             size_t expression_count,
                             struct mf_mesh **out);
+
+/**
+ * The model's per-vertex colour for colour coefficients `colour` (`count`
+ * of them, standard deviations; fewer than the component count leave the
+ * rest 0, none gives the mean colour), as RGB in [0, 1] (not clamped) into
+ * `out`, 3 doubles per vertex (`out_count` at least 3 × the vertex count).
+ * `MF_ERROR_UNSUPPORTED` when the model has no colour.
+ *
+ * # Safety
+ * `model` valid; `colour` holds `count` values (may be NULL when 0); `out`
+ * writable for `out_count` doubles.
+ */
+mf_status mf_model_get_colour(const struct mf_model *model,
+                              const double *colour,
+                              size_t count,
+                              double *out,
+                              size_t out_count);
+
+/**
+ * Fits the model's colour to per-vertex colours `rgb` (3 doubles per
+ * vertex in [0, 1], `vertex_count` vertices: the model's) at the vertices
+ * `observed` (`observed_count` indices; NULL or 0: all), regularised by
+ * the model's prior (noise: the model's own, at least 1/255). Writes the
+ * colour coefficients into `out` (`out_count` at least the colour
+ * component count; `needed`, when not NULL, gets that count) and the RMS
+ * residual into `rms` (may be NULL). `MF_ERROR_UNSUPPORTED` without a
+ * colour model.
+ *
+ * # Safety
+ * `model` valid; `rgb` holds `3 vertex_count` doubles; `observed` holds
+ * `observed_count` indices (or NULL); `out` writable for `out_count`
+ * doubles; `needed` and `rms` NULL or writable.
+ */
+mf_status mf_model_fit_colour(const struct mf_model *model,
+                              const double *rgb,
+                              size_t vertex_count,
+                              const uint32_t *observed,
+                              size_t observed_count,
+                              double *out,
+                              size_t out_count,
+                              size_t *needed,
+                              double *rms);
 
 /**
  * Random coefficients from the model's distribution (N(0, 1) each),

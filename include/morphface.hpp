@@ -154,6 +154,19 @@ public:
         check(mf_mesh_get_counts(h_, nullptr, &t));
         return t;
     }
+    /** Vertex colours, R G B A bytes per vertex; empty when the mesh has none. */
+    std::vector<std::array<std::uint8_t, 4>> colors() const {
+        std::uint32_t has = 0;
+        check(mf_mesh_get_colors(h_, nullptr, 0, &has));
+        if (!has) return {};
+        std::vector<std::array<std::uint8_t, 4>> c(vertex_count());
+        check(mf_mesh_get_colors(h_, c.empty() ? nullptr : c[0].data(), 4 * c.size(), &has));
+        return c;
+    }
+    /** Sets the vertex colours (one per vertex), or removes them (empty). */
+    void set_colors(const std::vector<std::array<std::uint8_t, 4>>& c) {
+        check(mf_mesh_set_colors(h_, c.empty() ? nullptr : c[0].data(), c.size()));
+    }
     std::vector<Point> vertices() const {
         std::vector<Point> p(vertex_count());
         check(mf_mesh_get_vertices(h_, points_buffer(p.empty() ? nullptr : p[0].data(), p.size())));
@@ -566,6 +579,21 @@ public:
         Coefficients c{std::vector<double>(i.identity_components), std::vector<double>(i.expression_components)};
         check(mf_model_random_coefficients(h_, seed, c.identity.data(), c.identity.size(), c.expression.data(),
                                            c.expression.size()));
+        return c;
+    }
+    /** The per-vertex colour (RGB in [0, 1], 3 per vertex) of colour coefficients `c`; throws without a colour model. */
+    std::vector<double> colour(const std::vector<double>& c = {}) const {
+        std::vector<double> rgb(3 * info().vertices);
+        check(mf_model_get_colour(h_, c.empty() ? nullptr : c.data(), c.size(), rgb.data(), rgb.size()));
+        return rgb;
+    }
+    /** Colour coefficients fitted to `rgb` (3 per vertex in [0, 1]) at the observed vertices (all when empty). */
+    std::vector<double> fit_colour(const std::vector<double>& rgb, const std::vector<std::uint32_t>& observed = {},
+                                   double* rms = nullptr) const {
+        std::vector<double> c(info().colour_components);
+        std::size_t needed = 0;
+        check(mf_model_fit_colour(h_, rgb.data(), rgb.size() / 3, observed.empty() ? nullptr : observed.data(),
+                                  observed.size(), c.empty() ? nullptr : c.data(), c.size(), &needed, rms));
         return c;
     }
     /** Fits to a mesh in the model's topology from the observed vertices (all when empty). */

@@ -461,6 +461,65 @@ pub unsafe extern "C" fn mf_mesh_set_vertices(mesh: *mut mf_mesh, vertices: mf_p
     })
 }
 
+/// The vertex colours, 4 bytes (R, G, B, A) per vertex, into `out`
+/// (`count` bytes, at least 4 × the vertex count; NULL: only ask). `has`
+/// (may be NULL) gets 1 when the mesh has colours (a coloured scan, an OBJ
+/// texture, a registration of either, a model instance with colour), else
+/// 0, and nothing is written.
+///
+/// # Safety
+/// `mesh` a valid handle; `out` NULL or writable for `count` bytes; `has` NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_mesh_get_colors(
+    mesh: *const mf_mesh,
+    out: *mut u8,
+    count: usize,
+    has: *mut u32,
+) -> mf_status {
+    boundary(|| {
+        let m = unsafe { borrow(mesh, "mesh") }?;
+        let colours = m.mesh.colors.as_deref();
+        if !has.is_null() {
+            unsafe { *has = u32::from(colours.is_some()) };
+        }
+        if let Some(c) = colours {
+            let out = OutArray::new(out, count, "out");
+            out.check(4 * c.len())?;
+            unsafe { out.write(c.iter().flatten().copied()) };
+        }
+        Ok(())
+    })
+}
+
+/// Sets the vertex colours from `rgba`, 4 bytes per vertex (`count`: the
+/// vertex count), or removes them (`rgba` NULL and `count` 0). On error the
+/// mesh is unchanged.
+///
+/// # Safety
+/// `mesh` a valid handle; `rgba` readable for `4 count` bytes.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_mesh_set_colors(mesh: *mut mf_mesh, rgba: *const u8, count: usize) -> mf_status {
+    boundary(|| {
+        let m = unsafe { borrow_mut(mesh, "mesh") }?;
+        if rgba.is_null() && count == 0 {
+            m.mesh.colors = None;
+            return Ok(());
+        }
+        if rgba.is_null() {
+            return Err(FfiError::null("rgba"));
+        }
+        if count != m.mesh.vertex_count() {
+            return Err(FfiError::invalid(format!(
+                "count is {count}, the mesh has {} vertices",
+                m.mesh.vertex_count()
+            )));
+        }
+        let bytes = unsafe { std::slice::from_raw_parts(rgba, 4 * count) };
+        m.mesh.colors = Some(bytes.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect());
+        Ok(())
+    })
+}
+
 /// Copies the triangles into `out` (`count` at least the triangle count).
 ///
 /// # Safety

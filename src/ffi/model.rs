@@ -10,7 +10,9 @@ use super::status::{
 use super::versioned::{self, versioned};
 use super::views::{OutArray, set_count};
 use super::{c_path, out_ptr};
-use crate::model::build::{BuildOptions, ExpressionOrigin, PcaMethod, TrainingFace, Truncation, build_model};
+use crate::model::build::{
+    BuildOptions, ExpressionOrigin, PcaMethod, TrainingFace, Truncation, build_colour_model, build_model,
+};
 use crate::model::fit::{FitOptions, ModelFit, fit_mesh};
 use crate::model::morphable::{Coefficients, ModelError, MorphableModel};
 use nalgebra::Point3;
@@ -129,7 +131,9 @@ unsafe fn c_text(p: *const c_char, name: &str) -> Result<String, FfiError> {
 /// Builds a model from `count` registered meshes in one topology:
 /// `identities[i]` names the person of mesh `i`, `expressions[i]` its
 /// expression, `"neutral"` marking each identity's neutral face (exactly
-/// one). `options` NULL means defaults. The meshes are only read.
+/// one). `options` NULL means defaults. When at least two neutral meshes
+/// have vertex colours, a colour PCA of those (40 components at most) is
+/// built too. The meshes are only read.
 ///
 /// # Safety
 /// `meshes`, `identities`, `expressions` hold `count` valid entries.
@@ -210,7 +214,17 @@ pub unsafe extern "C" fn mf_model_build(
             }
         }
         let load = |i: usize| -> Result<Vec<Point3<f64>>, ModelError> { Ok(list[i].positions.clone()) };
-        let (model, _) = build_model(&faces, &load, triangles, Vec::new(), &opts)?;
+        let (mut model, _) = build_model(&faces, &load, triangles, Vec::new(), &opts)?;
+        // A colour model too when at least two neutral meshes have colours.
+        let load_colour = |i: usize| -> Result<Option<Vec<[f64; 3]>>, ModelError> {
+            Ok(list[i]
+                .colors
+                .as_ref()
+                .map(|c| c.iter().map(|&k| crate::mesh::rgb_unit(k)).collect()))
+        };
+        if let Some((colour, _)) = build_colour_model(&faces, &load_colour, &opts)? {
+            model.colour = Some(colour);
+        }
         give(out, mf_model { model })
     })
 }
@@ -327,6 +341,11 @@ pub struct mf_model_info {
     pub identity_components: usize,
     pub expression_components: usize,
     pub landmarks: usize,
+    /// Components of the colour model; 0 also when the model has no colour
+    /// (see `has_colour`).
+    pub colour_components: usize,
+    /// 1 when the model has a colour model (`mf_model_get_colour`), else 0.
+    pub has_colour: u32,
 }
 
 /// The model's sizes.
@@ -345,6 +364,8 @@ pub unsafe extern "C" fn mf_model_get_info(model: *const mf_model, out: *mut mf_
             identity_components: m.identity.components(),
             expression_components: m.expression.components(),
             landmarks: m.landmarks.len(),
+            colour_components: m.colour.as_ref().map_or(0, |c| c.components()),
+            has_colour: u32::from(m.colour.is_some()),
         };
         unsafe { versioned::write(out, info) }
     })
@@ -424,6 +445,7 @@ unsafe fn coefficients(
     Ok(Coefficients {
         identity: read(identity, identity_count, "identity")?,
         expression: read(expression, expression_count, "expression")?,
+        colour: Vec::new(),
     })
 }
 
@@ -448,6 +470,109 @@ pub unsafe extern "C" fn mf_model_instance(
         let c = unsafe { coefficients(identity, identity_count, expression, expression_count) }?;
         let mesh = m.mesh(&c)?;
         give(out, mf_mesh { mesh })
+    })
+}
+
+/// The model's per-vertex colour for colour coefficients `colour` (`count`
+/// of them, standard deviations; fewer than the component count leave the
+/// rest 0, none gives the mean colour), as RGB in [0, 1] (not clamped) into
+/// `out`, 3 doubles per vertex (`out_count` at least 3 × the vertex count).
+/// `MF_ERROR_UNSUPPORTED` when the model has no colour.
+///
+/// # Safety
+/// `model` valid; `colour` holds `count` values (may be NULL when 0); `out`
+/// writable for `out_count` doubles.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mf_model_get_colour(
+    model: *const mf_model,
+    colour: *const f64,
+    count: usize,
+    out: *mut f64,
+    out_count: usize,
+) -> mf_status {
+    boundary(|| {
+        let m = &unsafe { borrow(model, "model") }?.model;
+        if out.is_null() {
+            return Err(FfiError::null("out"));
+        }
+        let c = Coefficients {
+            colour: if count == 0 {
+                Vec::new()
+            } else if colour.is_null() {
+                return Err(FfiError::null("colour"));
+            } else {
+                unsafe { std::slice::from_raw_parts(colour, count) }.to_vec()
+            },
+            ..Coefficients::default()
+        };
+        let Some(rgb) = m.colour_instance(&c)? else {
+            return Err(FfiError::new(
+                MF_ERROR_UNSUPPORTED,
+                "the model has no colour model (build it from coloured faces, or import one with colour)",
+            ));
+        };
+        unsafe { OutArray::new(out, out_count, "out").fill(&rgb.concat()) }
+    })
+}
+
+/// Fits the model's colour to per-vertex colours `rgb` (3 doubles per
+/// vertex in [0, 1], `vertex_count` vertices: the model's) at the vertices
+/// `observed` (`observed_count` indices; NULL or 0: all), regularised by
+/// the model's prior (noise: the model's own, at least 1/255). Writes the
+/// colour coefficients into `out` (`out_count` at least the colour
+/// component count; `needed`, when not NULL, gets that count) and the RMS
+/// residual into `rms` (may be NULL). `MF_ERROR_UNSUPPORTED` without a
+/// colour model.
+///
+/// # Safety
+/// `model` valid; `rgb` holds `3 vertex_count` doubles; `observed` holds
+/// `observed_count` indices (or NULL); `out` writable for `out_count`
+/// doubles; `needed` and `rms` NULL or writable.
+#[unsafe(no_mangle)]
+#[allow(clippy::too_many_arguments)] // inputs and outputs as C passes them
+pub unsafe extern "C" fn mf_model_fit_colour(
+    model: *const mf_model,
+    rgb: *const f64,
+    vertex_count: usize,
+    observed: *const u32,
+    observed_count: usize,
+    out: *mut f64,
+    out_count: usize,
+    needed: *mut usize,
+    rms: *mut f64,
+) -> mf_status {
+    boundary(|| {
+        let m = &unsafe { borrow(model, "model") }?.model;
+        let Some(sub) = &m.colour else {
+            return Err(FfiError::new(MF_ERROR_UNSUPPORTED, "the model has no colour model"));
+        };
+        if rgb.is_null() {
+            return Err(FfiError::null("rgb"));
+        }
+        if vertex_count != m.vertex_count() {
+            return Err(FfiError::invalid(format!(
+                "vertex_count is {vertex_count}, the model has {} vertices",
+                m.vertex_count()
+            )));
+        }
+        let values = unsafe { std::slice::from_raw_parts(rgb, 3 * vertex_count) };
+        let colours: Vec<[f64; 3]> = values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let observed = if observed_count == 0 {
+            None
+        } else if observed.is_null() {
+            return Err(FfiError::null("observed"));
+        } else {
+            Some(unsafe { std::slice::from_raw_parts(observed, observed_count) })
+        };
+        unsafe { set_count(needed, sub.components()) };
+        let out = OutArray::new(out, out_count, "out");
+        out.check(sub.components())?;
+        let fit = crate::model::fit::fit_colour(m, &colours, observed, None)?;
+        unsafe { out.write(fit.coefficients.iter().copied()) };
+        if !rms.is_null() {
+            unsafe { *rms = fit.rms_residual };
+        }
+        Ok(())
     })
 }
 
