@@ -445,3 +445,90 @@ fn the_c_abi_reads_fits_and_sets_colours() {
         mf_model_destroy(g);
     }
 }
+
+#[test]
+fn the_command_line_fits_reconstructs_and_samples_colour() {
+    let (labels, meshes) = coloured_training_set(6);
+    let model = build(&labels, &meshes, Truncation::Count(40));
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name);
+    let s = |path: &std::path::Path| path.to_str().unwrap().to_string();
+    model.save(p("m.npz")).unwrap();
+    // A training face, coloured, observed on one half.
+    let face = &meshes[2];
+    morphface::io::write_mesh(p("face.ply"), face, morphface::io::WriteOptions::default()).unwrap();
+    let n = face.vertex_count();
+    let observed: Vec<usize> = (0..n).filter(|&v| face.positions[v].x > 0.0).collect();
+    std::fs::write(
+        p("observed.txt"),
+        observed.iter().map(|v| format!("{v}\n")).collect::<String>(),
+    )
+    .unwrap();
+    let run = |args: &[String]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_morphface"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let args = |cmd: &str, out: &str| -> Vec<String> {
+        [
+            cmd,
+            "--model",
+            &s(&p("m.npz")),
+            "--mesh",
+            &s(&p("face.ply")),
+            "--observed",
+            &s(&p("observed.txt")),
+            "--out",
+            &s(&p(out)),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let mut fit_args = args("fit", "fit.ply");
+    fit_args.extend(["--no-pose", "--report", &s(&p("fit.json"))].map(String::from));
+    run(&fit_args);
+    run(&args("reconstruct", "rec.ply"));
+    let truth: Vec<[f64; 3]> = face.colors.as_ref().unwrap().iter().map(|&c| rgb_unit(c)).collect();
+    let hidden = || (0..n).filter(|v| face.positions[*v].x <= 0.0);
+    for out in ["fit.ply", "rec.ply"] {
+        let m = morphface::io::read_mesh(p(out)).unwrap();
+        let got: Vec<[f64; 3]> = m
+            .colors
+            .as_ref()
+            .expect("a coloured result")
+            .iter()
+            .map(|&c| rgb_unit(c))
+            .collect();
+        let e = colour_error(&got, &truth, hidden());
+        assert!(
+            e < 0.01,
+            "{out}: colour error {e} at the hidden vertices of a training face"
+        );
+        if out == "rec.ply" {
+            // The reconstruction keeps the observed colours exactly.
+            let (kept, own) = (m.colors.as_ref().unwrap(), face.colors.as_ref().unwrap());
+            assert!(observed.iter().all(|&v| kept[v] == own[v]), "observed colours kept");
+        }
+    }
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p("fit.json")).unwrap()).unwrap();
+    assert_eq!(report["coefficients"]["colour"].as_array().map(Vec::len), Some(5));
+    assert!(report["colour_rms_residual"].as_f64().unwrap() < 0.01);
+    run(&[
+        "sample",
+        "--model",
+        &s(&p("m.npz")),
+        "--out",
+        &s(&p("samples")),
+        "--count",
+        "2",
+    ]
+    .map(String::from));
+    let sample = morphface::io::read_mesh(p("samples/sample_0000.ply")).unwrap();
+    assert_eq!(sample.colors.map(|c| c.len()), Some(n));
+}

@@ -18,10 +18,13 @@ use std::path::{Path, PathBuf};
 /// the OBJ and of the material file; `None` when there is none (no `mtllib`,
 /// no `map_Kd`, a material file that cannot be read).
 pub fn obj_texture_path(obj: &Path) -> Option<PathBuf> {
-    let text = std::fs::read(obj).ok()?;
-    let text = String::from_utf8_lossy(&text);
+    use std::io::BufRead;
+    // Line by line (an OBJ may be large; `mtllib` usually comes first).
+    let reader = std::io::BufReader::new(std::fs::File::open(obj).ok()?);
     let folder = obj.parent().unwrap_or(Path::new(""));
-    for line in text.lines() {
+    for line in reader.split(b'\n') {
+        let line = line.ok()?;
+        let line = String::from_utf8_lossy(&line);
         let Some(name) = line.trim_start().strip_prefix("mtllib") else {
             continue;
         };

@@ -190,6 +190,25 @@ pub(crate) fn fit(a: FitRequest) -> Result<()> {
     let fit_seconds = t_fit.elapsed().as_secs_f64();
     let mut out_mesh = TriMesh::new(positions, model.triangles.clone());
     out_mesh.colors = match &colour_fit {
+        // A reconstruction keeps the observed vertices' own colours, as it keeps their positions.
+        Some(f) if a.reconstruct_blend_rings.is_some() => {
+            let mut keep = vec![observed.is_none(); mesh.vertex_count()];
+            observed.iter().flatten().for_each(|&v| keep[v as usize] = true);
+            let own = mesh.colors.as_ref().expect("the colour fit read them");
+            Some(
+                f.colours
+                    .iter()
+                    .enumerate()
+                    .map(|(v, &c)| {
+                        if keep[v] {
+                            own[v]
+                        } else {
+                            morphface::mesh::rgba_from_unit(c)
+                        }
+                    })
+                    .collect(),
+            )
+        }
         Some(f) => Some(f.colours.iter().map(|&c| morphface::mesh::rgba_from_unit(c)).collect()),
         // The model's mean colour when the mesh has none.
         None => model.mesh(&fit.coefficients).map_err(|e| e.to_string())?.colors,
