@@ -259,17 +259,10 @@ fn the_colour_model_is_built_saved_fitted_and_sampled() {
                 "colours.txt",
                 p.iter().map(|v| format!("{} {} {}\n", v[0], v[1], v[2])).collect(),
             );
-            let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/check_bfm2017_eos.py");
-            let out = std::process::Command::new(&python)
-                .arg(script)
-                .args([&h5, &coefficients, &expected, &colours])
-                .output()
-                .unwrap();
-            println!("{}", String::from_utf8_lossy(&out.stdout));
-            assert!(
-                out.status.success(),
-                "eos check: {}",
-                String::from_utf8_lossy(&out.stderr)
+            common::python_check(
+                &python,
+                "check_bfm2017_eos.py",
+                &[&h5, &coefficients, &expected, &colours],
             );
         }
     }

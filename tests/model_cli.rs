@@ -369,18 +369,11 @@ fn import_and_export_models() {
         assert_eq!(b.triangles, m.triangles);
         // h5py sees the BFM 2017 paths and shapes (when ./run test provides a Python with h5py).
         if let Some(python) = std::env::var_os("MORPHFACE_PYTHON") {
-            let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/check_bfm2017_h5.py");
-            let out = Command::new(&python)
-                .arg(script)
-                .arg(&h5)
-                .args(["9409", "18461", "100", "53"])
-                .output()
-                .unwrap();
-            println!("{}", String::from_utf8_lossy(&out.stdout));
-            assert!(
-                out.status.success(),
-                "h5py check: {}",
-                String::from_utf8_lossy(&out.stderr)
+            let sizes = ["9409", "18461", "100", "53"].map(Path::new);
+            common::python_check(
+                &python,
+                "check_bfm2017_h5.py",
+                &[&h5, sizes[0], sizes[1], sizes[2], sizes[3]],
             );
             // eos (eos-py) builds its MorphableModel from the file's shape,
             // expression and colour groups, as its BFM 2017 recipe does, and
@@ -395,20 +388,7 @@ fn import_and_export_models() {
             let expected = dir.path().join("expected.txt");
             let text: String = p.iter().map(|v| format!("{} {} {}\n", v.x, v.y, v.z)).collect();
             std::fs::write(&expected, text).unwrap();
-            let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/check_bfm2017_eos.py");
-            let out = Command::new(&python)
-                .arg(script)
-                .arg(&h5)
-                .arg(&coefficients)
-                .arg(&expected)
-                .output()
-                .unwrap();
-            println!("{}", String::from_utf8_lossy(&out.stdout));
-            assert!(
-                out.status.success(),
-                "eos check: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
+            common::python_check(&python, "check_bfm2017_eos.py", &[&h5, &coefficients, &expected]);
         }
     } else {
         assert!(!out.status.success());

@@ -93,3 +93,19 @@ pub fn prior() -> &'static morphface::model::prior::ShapePrior {
     static P: std::sync::OnceLock<morphface::model::prior::ShapePrior> = std::sync::OnceLock::new();
     P.get_or_init(|| morphface::model::prior::ShapePrior::default_ict().unwrap())
 }
+
+/// Runs the outside reader `tests/<script>` (h5py, eos-py) with `python` on
+/// `args`, prints what it says and fails the test with its stderr when it fails.
+pub fn python_check(python: &std::ffi::OsStr, script: &str, args: &[&std::path::Path]) {
+    let out = std::process::Command::new(python)
+        .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests").join(script))
+        .args(args)
+        .output()
+        .unwrap();
+    println!("{}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "{script}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
