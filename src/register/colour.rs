@@ -10,6 +10,7 @@
 //! filled vertices towards their neighbours' mean, the observed ones held,
 //! so that the fill has no rings.
 
+use crate::mesh::topology::vertex_neighbors;
 use crate::mesh::{Rgba, TriMesh};
 use crate::spatial::SurfaceHit;
 
@@ -51,12 +52,12 @@ pub fn transfer(
         return None;
     }
     let fixed: Vec<bool> = rgb.iter().map(Option::is_some).collect();
-    let neighbours = vertex_neighbours(result);
+    let neighbours = vertex_neighbors(result);
     // Grow the coloured region ring by ring.
     loop {
         let ring: Vec<(usize, [f64; 4])> = (0..n)
             .filter(|&v| rgb[v].is_none())
-            .filter_map(|v| mean_of(neighbours[v].iter().filter_map(|&u| rgb[u as usize])).map(|c| (v, c)))
+            .filter_map(|v| mean_of(neighbours.row(v).iter().filter_map(|&u| rgb[u as usize])).map(|c| (v, c)))
             .collect();
         if ring.is_empty() {
             break;
@@ -69,7 +70,7 @@ pub fn transfer(
     for _ in 0..RELAXATION_SWEEPS {
         for v in 0..n {
             if !fixed[v]
-                && let Some(c) = mean_of(neighbours[v].iter().filter_map(|&u| rgb[u as usize]))
+                && let Some(c) = mean_of(neighbours.row(v).iter().filter_map(|&u| rgb[u as usize]))
             {
                 rgb[v] = Some(c);
             }
@@ -91,22 +92,6 @@ fn mean_of(colours: impl Iterator<Item = [f64; 4]>) -> Option<[f64; 4]> {
         count += 1;
     }
     (count > 0).then(|| sum.map(|s| s / count as f64))
-}
-
-fn vertex_neighbours(mesh: &TriMesh) -> Vec<Vec<u32>> {
-    let mut nb = vec![Vec::new(); mesh.vertex_count()];
-    for t in &mesh.triangles {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            nb[a as usize].push(b);
-            nb[b as usize].push(a);
-        }
-    }
-    for l in &mut nb {
-        l.sort_unstable();
-        l.dedup();
-    }
-    nb
 }
 
 #[cfg(test)]
