@@ -14,7 +14,7 @@
 //! noise level σ estimated from the residuals. [`fit_scan`] fits to a raw
 //! scan by model-space ICP, starting from landmarks.
 
-use super::morphable::{Coefficients, ModelError, MorphableModel, to_points};
+use super::morphable::{Coefficients, ModelError, MorphableModel, Subspace, to_points};
 use crate::linalg::{column, column_mut, gram_product, product};
 use crate::mesh::TriMesh;
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
@@ -101,18 +101,9 @@ impl Design {
             .expression_components
             .unwrap_or(model.expression.components())
             .min(model.expression.components());
-        let d = model.identity.dimension();
-        let mut a = Mat::<f64>::zeros(d, kid + kex);
         let columns = (0..kid)
             .map(|j| (&model.identity, j))
             .chain((0..kex).map(|j| (&model.expression, j)));
-        for (c, (sub, j)) in columns.enumerate() {
-            let sd = sub.variances[j].max(0.0).sqrt();
-            column_mut(a.as_mut(), c)
-                .iter_mut()
-                .zip(sub.direction(j))
-                .for_each(|(x, u)| *x = sd * u);
-        }
         let mean = model
             .identity
             .mean
@@ -120,7 +111,28 @@ impl Design {
             .zip(&model.expression.mean)
             .map(|(a, b)| a + b)
             .collect();
-        Ok(Design { a, mean, kid })
+        Ok(Design::from_columns(columns, mean, kid))
+    }
+
+    /// The colour subspace as a design, `A = U_col diag(σ_col)`: three
+    /// values per vertex as for positions, R G B in place of x y z.
+    fn colour(sub: &Subspace) -> Design {
+        let k = sub.components();
+        Design::from_columns((0..k).map(|j| (sub, j)), sub.mean.clone(), k)
+    }
+
+    /// Column `c` is `σ_j u_j` of the `c`-th `(subspace, j)`; the first `kid` are identity's.
+    fn from_columns<'a>(columns: impl Iterator<Item = (&'a Subspace, usize)>, mean: Vec<f64>, kid: usize) -> Design {
+        let columns: Vec<(&Subspace, usize)> = columns.collect();
+        let mut a = Mat::<f64>::zeros(mean.len(), columns.len());
+        for (c, (sub, j)) in columns.into_iter().enumerate() {
+            let sd = sub.variances[j].max(0.0).sqrt();
+            column_mut(a.as_mut(), c)
+                .iter_mut()
+                .zip(sub.direction(j))
+                .for_each(|(x, u)| *x = sd * u);
+        }
+        Design { a, mean, kid }
     }
 
     fn k(&self) -> usize {
@@ -309,6 +321,25 @@ fn model_fit(
     })
 }
 
+/// The observed vertices (all when `None`, each checked to be a model
+/// vertex) whose data is `usable`; an error naming `what` when none is.
+fn observed_rows(
+    model: &MorphableModel,
+    observed: Option<&[u32]>,
+    usable: impl Fn(usize) -> bool,
+    what: &str,
+) -> Result<Vec<usize>, ModelError> {
+    let rows: Vec<usize> = match observed {
+        Some(o) => check_rows(model, o)?,
+        None => (0..model.vertex_count()).collect(),
+    };
+    let rows: Vec<usize> = rows.into_iter().filter(|&v| usable(v)).collect();
+    if rows.is_empty() {
+        return Err(ModelError::Invalid(format!("no observed vertex with {what}")));
+    }
+    Ok(rows)
+}
+
 fn check_rows(model: &MorphableModel, observed: &[u32]) -> Result<Vec<usize>, ModelError> {
     let n = model.vertex_count();
     observed
@@ -346,17 +377,12 @@ pub fn fit_mesh(
             expected: model.vertex_count(),
         });
     }
-    let rows: Vec<usize> = match observed {
-        Some(o) => check_rows(model, o)?,
-        None => (0..mesh.len()).collect(),
-    };
-    let rows: Vec<usize> = rows
-        .into_iter()
-        .filter(|&v| mesh[v].iter().all(|x| x.is_finite()))
-        .collect();
-    if rows.is_empty() {
-        return Err(ModelError::Invalid("no observed vertex with finite coordinates".into()));
-    }
+    let rows = observed_rows(
+        model,
+        observed,
+        |v| mesh[v].iter().all(|x| x.is_finite()),
+        "finite coordinates",
+    )?;
     if options.noise_sd.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
         return Err(ModelError::Invalid("noise_sd must be positive".into()));
     }
@@ -629,55 +655,28 @@ pub fn fit_colour(
     if noise_sd.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
         return Err(ModelError::Invalid("noise_sd must be positive".into()));
     }
-    let rows: Vec<usize> = match observed {
-        Some(o) => check_rows(model, o)?,
-        None => (0..colours.len()).collect(),
-    };
-    let rows: Vec<usize> = rows
-        .into_iter()
-        .filter(|&v| colours[v].iter().all(|x| x.is_finite()))
-        .collect();
-    if rows.is_empty() {
-        return Err(ModelError::Invalid("no observed vertex with a finite colour".into()));
-    }
+    let rows = observed_rows(
+        model,
+        observed,
+        |v| colours[v].iter().all(|x| x.is_finite()),
+        "a finite colour",
+    )?;
     let sigma = noise_sd.unwrap_or(sub.noise_variance.sqrt().max(1.0 / 255.0));
-    let k = sub.components();
-    let sd = sub.standard_deviations();
-    // Rows of A and of the centred observations, three per vertex.
-    let m = 3 * rows.len();
-    let a = Mat::<f64>::from_fn(m, k, |r, j| sd[j] * sub.direction(j)[3 * rows[r / 3] + r % 3]);
-    let y = Mat::<f64>::from_fn(m, 1, |r, _| {
-        let i = 3 * rows[r / 3] + r % 3;
-        colours[rows[r / 3]][r % 3] - sub.mean[i]
-    });
-    let beta: Vec<f64> = if k == 0 {
+    // The same regularised least squares as the shape fit's, on the colour
+    // subspace's columns, every observation of weight 1.
+    let design = Design::colour(sub);
+    let beta = if design.k() == 0 {
         Vec::new()
     } else {
-        let mut lhs = a.transpose() * &a;
-        let inv_var = 1.0 / (sigma * sigma);
-        for i in 0..k {
-            for j in 0..k {
-                lhs[(i, j)] *= inv_var;
-            }
-            lhs[(i, i)] += 1.0;
-        }
-        let rhs = (a.transpose() * &y) * faer::Scale(inv_var);
-        let chol = lhs
-            .llt(Side::Lower)
-            .map_err(|e| ModelError::Numerical(format!("colour fit: {e:?}")))?;
-        let x = chol.solve(&rhs);
-        (0..k).map(|j| x[(j, 0)]).collect()
+        let y: Vec<Point3<f64>> = rows.iter().map(|&v| Point3::from(colours[v])).collect();
+        posterior(&design, &rows, &y, &vec![1.0; rows.len()], sigma)?.alpha
     };
-    let c = Coefficients {
-        colour: beta.clone(),
-        ..Coefficients::default()
-    };
-    let fitted = model.colour_instance(&c)?.expect("the model has colour");
+    let fitted: Vec<[f64; 3]> = design.instance(&beta).iter().map(|p| [p.x, p.y, p.z]).collect();
     let rms = (rows
         .iter()
         .map(|&v| (0..3).map(|ch| (fitted[v][ch] - colours[v][ch]).powi(2)).sum::<f64>())
         .sum::<f64>()
-        / m as f64)
+        / (3 * rows.len()) as f64)
         .sqrt();
     Ok(ColourFit {
         coefficients: beta,
