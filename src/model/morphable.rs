@@ -437,47 +437,33 @@ impl MorphableModel {
     pub fn save(&self, path: impl AsRef<Path>) -> Result<(), ModelError> {
         self.validate()?;
         let n = self.vertex_count() as u64;
-        let f32s = |v: &[f64]| -> Vec<f32> { v.iter().map(|&x| x as f32).collect() };
-        let id_basis = f32s(&self.identity.basis);
-        let ex_basis = f32s(&self.expression.basis);
         let triangles: Vec<i64> = self.triangles.iter().flatten().map(|&i| i as i64).collect();
         let landmarks: Vec<i64> = self.landmarks.iter().map(|&i| i as i64).collect();
         let provenance = [self.provenance.clone()];
-        let colour_basis = self.colour.as_ref().map(|c| f32s(&c.basis));
+        // Each subspace as `{prefix}_basis`, `_variance`, `_noise_variance`
+        // (what `load` reads back by prefix); the means are named apart.
+        let subspaces: Vec<(&str, &Subspace)> = [("identity", &self.identity), ("expression", &self.expression)]
+            .into_iter()
+            .chain(self.colour.as_ref().map(|c| ("colour", c)))
+            .collect();
+        let names: Vec<[String; 3]> = subspaces
+            .iter()
+            .map(|(p, _)| {
+                [
+                    format!("{p}_basis"),
+                    format!("{p}_variance"),
+                    format!("{p}_noise_variance"),
+                ]
+            })
+            .collect();
+        let bases: Vec<Vec<f32>> = subspaces
+            .iter()
+            .map(|(_, s)| s.basis.iter().map(|&x| x as f32).collect())
+            .collect();
         let mut arrays = vec![
             ("format_version", vec![1], NpyData::I64(&[FORMAT_VERSION])),
             ("mean", vec![n, 3], NpyData::F64(&self.identity.mean)),
-            (
-                "identity_basis",
-                vec![self.identity.components() as u64, n, 3],
-                NpyData::F32(&id_basis),
-            ),
-            (
-                "identity_variance",
-                vec![self.identity.components() as u64],
-                NpyData::F64(&self.identity.variances),
-            ),
-            (
-                "identity_noise_variance",
-                vec![1],
-                NpyData::F64(std::slice::from_ref(&self.identity.noise_variance)),
-            ),
             ("expression_mean", vec![n, 3], NpyData::F64(&self.expression.mean)),
-            (
-                "expression_basis",
-                vec![self.expression.components() as u64, n, 3],
-                NpyData::F32(&ex_basis),
-            ),
-            (
-                "expression_variance",
-                vec![self.expression.components() as u64],
-                NpyData::F64(&self.expression.variances),
-            ),
-            (
-                "expression_noise_variance",
-                vec![1],
-                NpyData::F64(std::slice::from_ref(&self.expression.noise_variance)),
-            ),
             (
                 "triangles",
                 vec![self.triangles.len() as u64, 3],
@@ -491,19 +477,18 @@ impl MorphableModel {
             ),
             ("provenance", vec![1], NpyData::Str(&provenance)),
         ];
-        if let (Some(c), Some(basis)) = (&self.colour, &colour_basis) {
+        if let Some(c) = &self.colour {
+            arrays.push(("colour_mean", vec![n, 3], NpyData::F64(&c.mean)));
+        }
+        for (((_, s), [basis, variance, noise]), data) in subspaces.iter().zip(&names).zip(&bases) {
+            let k = s.components() as u64;
             arrays.extend([
-                ("colour_mean", vec![n, 3], NpyData::F64(&c.mean)),
-                ("colour_basis", vec![c.components() as u64, n, 3], NpyData::F32(basis)),
+                (basis.as_str(), vec![k, n, 3], NpyData::F32(data)),
+                (variance.as_str(), vec![k], NpyData::F64(&s.variances)),
                 (
-                    "colour_variance",
-                    vec![c.components() as u64],
-                    NpyData::F64(&c.variances),
-                ),
-                (
-                    "colour_noise_variance",
+                    noise.as_str(),
                     vec![1],
-                    NpyData::F64(std::slice::from_ref(&c.noise_variance)),
+                    NpyData::F64(std::slice::from_ref(&s.noise_variance)),
                 ),
             ]);
         }
