@@ -377,13 +377,6 @@ impl MorphableModel {
         self.expression.truncate(expression);
     }
 
-    /// Keeps the first `k` colour components (no effect without colour).
-    pub fn truncate_colour(&mut self, k: usize) {
-        if let Some(c) = self.colour.as_mut() {
-            c.truncate(k);
-        }
-    }
-
     /// The ICT face model as a morphable model: its neutral face as the
     /// mean; its identity modes (weights ~ N(0, 1)) turned into orthonormal
     /// directions and variances by a thin SVD, which represents exactly the

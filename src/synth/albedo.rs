@@ -74,7 +74,6 @@ pub fn synthetic_albedo(model: &IctModel, seed: u64) -> Vec<[f64; 3]> {
                 })
                 .fold(0.0, f64::max);
             c = lerp(c, brows, brow);
-            // Scalp: above the brows and behind the forehead.
             // Scalp: high above the brows, or far behind them (the back of the head).
             let scalp = smooth_step(2.5, 4.5, (q.y - brow_top) + 0.6 * (brow_depth - q.z));
             c = lerp(c, hair, scalp);

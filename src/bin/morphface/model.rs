@@ -211,7 +211,10 @@ pub(crate) fn fit(a: FitRequest) -> Result<()> {
         }
         Some(f) => Some(f.colours.iter().map(|&c| morphface::mesh::rgba_from_unit(c)).collect()),
         // The model's mean colour when the mesh has none.
-        None => model.mesh(&fit.coefficients).map_err(|e| e.to_string())?.colors,
+        None => model
+            .colour_instance(&fit.coefficients)
+            .map_err(|e| e.to_string())?
+            .map(|rgb| rgb.into_iter().map(morphface::mesh::rgba_from_unit).collect()),
     };
     if let Some(f) = &colour_fit {
         fit.coefficients.colour.clone_from(&f.coefficients);
