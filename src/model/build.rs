@@ -168,6 +168,10 @@ pub fn build_colour_model(
     let neutrals: Vec<usize> = (0..faces.len()).filter(|&i| faces[i].expression == "neutral").collect();
     let mut coloured = Vec::new();
     let mut d = None;
+    // The colours read to find the coloured faces are kept for the PCA while
+    // they take at most a quarter of the memory budget, rather than re-read.
+    let mut cache = std::collections::HashMap::<usize, Vec<[f64; 3]>>::new();
+    let mut cached_bytes = 0usize;
     for &i in &neutrals {
         if let Some(c) = load(i)? {
             match d {
@@ -182,6 +186,10 @@ pub fn build_colour_model(
                 Some(_) => {}
             }
             coloured.push(i);
+            cached_bytes += 24 * c.len();
+            if cached_bytes <= options.memory_budget / 4 {
+                cache.insert(i, c);
+            }
         }
     }
     let Some(d) = d.filter(|_| coloured.len() >= 2) else {
@@ -189,7 +197,10 @@ pub fn build_colour_model(
     };
     let rows = |r: usize| -> Result<Vec<f64>, ModelError> {
         let i = coloured[r];
-        let c = load(i)?.ok_or_else(|| ModelError::Training(format!("face {i} lost its colours")))?;
+        let c = match cache.get(&i) {
+            Some(c) => c.clone(),
+            None => load(i)?.ok_or_else(|| ModelError::Training(format!("face {i} lost its colours")))?,
+        };
         if 3 * c.len() != d || c.iter().flatten().any(|x| !x.is_finite()) {
             return Err(ModelError::Training(format!("face {i} has unusable colours")));
         }
