@@ -249,6 +249,44 @@ TEST(Model, ColourModelFromColouredMeshes) {
                 hidden / nh, hidden_mean / nh, rms);
     EXPECT_LT(hidden / nh, 0.01);
     EXPECT_LT(hidden / nh, 0.2 * hidden_mean / nh);
+    // Bad input to the colour calls: a status and a message, nothing written.
+    std::vector<double> small(9, -1.0), coefficients(info.colour_components);
+    EXPECT_EQ(mf_model_get_colour(built.get(), nullptr, 0, small.data(), small.size()), MF_ERROR_BUFFER_TOO_SMALL);
+    EXPECT_EQ(small[0], -1.0);
+    EXPECT_EQ(mf_model_get_colour(built.get(), nullptr, 0, nullptr, 0), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_model_get_colour(built.get(), nullptr, 2, small.data(), small.size()), MF_ERROR_NULL_ARGUMENT);
+    const std::vector<double> too_many(info.colour_components + 1, 0.0);
+    std::vector<double> rgb_out(3 * n);
+    EXPECT_NE(mf_model_get_colour(built.get(), too_many.data(), too_many.size(), rgb_out.data(), rgb_out.size()), MF_OK);
+    std::size_t needed = 0;
+    EXPECT_EQ(mf_model_fit_colour(built.get(), truth.data(), n - 1, nullptr, 0, coefficients.data(), coefficients.size(),
+                                  &needed, nullptr),
+              MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(mf_last_error_message()).find("vertex_count"), std::string::npos);
+    EXPECT_EQ(mf_model_fit_colour(built.get(), nullptr, n, nullptr, 0, coefficients.data(), coefficients.size(), &needed,
+                                  nullptr),
+              MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_model_fit_colour(built.get(), truth.data(), n, nullptr, 3, coefficients.data(), coefficients.size(),
+                                  &needed, nullptr),
+              MF_ERROR_NULL_ARGUMENT);
+    const std::uint32_t outside = static_cast<std::uint32_t>(n);
+    EXPECT_NE(mf_model_fit_colour(built.get(), truth.data(), n, &outside, 1, coefficients.data(), coefficients.size(),
+                                  &needed, nullptr),
+              MF_OK);
+    EXPECT_EQ(mf_model_fit_colour(built.get(), truth.data(), n, nullptr, 0, coefficients.data(), 2, &needed, nullptr),
+              MF_ERROR_BUFFER_TOO_SMALL);
+    EXPECT_EQ(needed, info.colour_components);
+    auto mesh = built.instance({});
+    std::vector<std::uint8_t> raw(4 * n);
+    std::uint32_t has = 0;
+    EXPECT_EQ(mf_mesh_get_colors(mesh.get(), raw.data(), 8, &has), MF_ERROR_BUFFER_TOO_SMALL);
+    EXPECT_EQ(has, 1u);
+    EXPECT_EQ(mf_mesh_get_colors(nullptr, raw.data(), raw.size(), &has), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_mesh_set_colors(mesh.get(), raw.data(), n - 1), MF_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(mf_last_error_message()).find("vertices"), std::string::npos);
+    EXPECT_EQ(mf_mesh_set_colors(mesh.get(), nullptr, n), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mf_mesh_set_colors(nullptr, raw.data(), n), MF_ERROR_NULL_ARGUMENT);
+    EXPECT_EQ(mesh.colors().size(), n) << "a refused call leaves the colours as they were";
     // Without colours, the model has none, and the colour calls say so.
     for (auto& m : meshes) m.set_colors({});
     const auto plain = morphface::Model::build(ptrs, ids, exprs);
