@@ -305,6 +305,17 @@ pub struct PriorFitOptions {
     /// landmarks the Umeyama step left facebench's any-pose scans 2-12 mm
     /// off; with them, dev 0.935 -> 0.912 mm.
     pub point_to_plane_pose: bool,
+    /// Weight of the point-to-point pull of each sampled vertex towards
+    /// its closest point (towards where it is when it has none), beside the
+    /// point-to-plane residual of weight 1. It steadies the solve, but it
+    /// holds the face back along the surface as point-to-point ICP does, so
+    /// a fit without landmarks (which only the surface can move) converges
+    /// slowly. facebench, mean visible error at 0.1 / 0.03: any pose without
+    /// landmarks 4.67 / 4.22 mm, dev without landmarks 1.270 / 1.202, its
+    /// held-out seeds 1.618 / 1.513; with landmarks dev 0.915 / 0.902 and
+    /// held-out 0.965 / 0.967. Lower still (0.01) sends scans that show
+    /// little of the face astray. Non-negative.
+    pub point_weight: f64,
 }
 
 impl Default for PriorFitOptions {
@@ -325,6 +336,7 @@ impl Default for PriorFitOptions {
             detail_normal_smoothing: 10,
             landmark_noise_iod: 0.04,
             point_to_plane_pose: true,
+            point_weight: 0.03,
         }
     }
 }
@@ -555,13 +567,13 @@ pub fn fit_prior(
         // Each accepted closest point contributes its residual along the scan
         // normal (tangential sliding costs nothing, which removes the bias of
         // point-to-point closest points); every sample vertex a weak
-        // point-to-point pull (weight POINT_WEIGHT) towards its closest point,
+        // point-to-point pull (weight `point_weight`) towards its closest point,
         // shortened by the robust weight, or towards where it is when it has
         // none (a proximal term: no force at a fixed point); each landmark a
-        // point-to-point term. The normal equations are PᵀP + POINT_WEIGHT BᵀB
+        // point-to-point term. The normal equations are PᵀP + point_weight BᵀB
         // + γ Σ B_lᵀ B_l, with P the rows √w nᵀ B_r of the accepted
         // points: only PᵀP changes from one iteration to the next.
-        const POINT_WEIGHT: f64 = 0.1;
+        let point_weight = options.point_weight;
         let inv = t.inverse();
         let accepted = corr.iter().filter(|c| c.status == Status::Accepted).count();
         let mut p = Vec::with_capacity(accepted * k);
@@ -570,12 +582,12 @@ pub fn fit_prior(
             let v = sample[row];
             let here = displacement[row];
             if c.status != Status::Accepted {
-                w_res[row] += here * POINT_WEIGHT;
+                w_res[row] += here * point_weight;
                 continue;
             }
             let n = inv.apply_vector(&c.normal);
             let to_target = inv.apply(&c.target) - prior.mean[v];
-            w_res[row] += n * (c.weight * n.dot(&to_target)) + (here + (to_target - here) * c.weight) * POINT_WEIGHT;
+            w_res[row] += n * (c.weight * n.dot(&to_target)) + (here + (to_target - here) * c.weight) * point_weight;
             let sw = c.weight.sqrt();
             let (bx, by, bz) = level.block(row, k);
             let (nx, ny, nz) = (sw * n.x, sw * n.y, sw * n.z);
@@ -595,7 +607,7 @@ pub fn fit_prior(
         let p = faer::MatRef::from_row_major_slice(&p, accepted, k);
         let gram = crate::linalg::self_gram(p);
         let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| {
-            gram[(i, j)] + POINT_WEIGHT * level.btb[(i, j)] + lm_weight * level.lm_gram[(i, j)]
+            gram[(i, j)] + point_weight * level.btb[(i, j)] + lm_weight * level.lm_gram[(i, j)]
         });
         // Bᵀ w as one product.
         let w_flat: Vec<f64> = w_res.iter().flat_map(|g| [g.x, g.y, g.z]).collect();
@@ -649,7 +661,7 @@ pub fn fit_prior(
         // Rotation and translation only: size is the identity modes' business
         // (the first ICT mode is mostly scale), so the landmark scale stays.
         if options.point_to_plane_pose {
-            t = point_to_plane_pose_step(&t, &src, &dst, &ww, &scan_normals, POINT_WEIGHT);
+            t = point_to_plane_pose_step(&t, &src, &dst, &ww, &scan_normals, point_weight);
         } else {
             let scaled: Vec<Point3<f64>> = src.iter().map(|p| Point3::from(p.coords * t.scale)).collect();
             if let Ok(u) = umeyama(&scaled, &dst, Some(&ww), false) {
