@@ -223,8 +223,8 @@ impl TemplateSurface {
     /// `tolerance` and with normals that agree in either orientation (the
     /// scan's winding is unknown).
     fn on_template(&self, q: &Similarity, p: &Point3<f64>, m: &Vector3<f64>, tolerance: f64) -> Option<f64> {
-        let (j, d) = self.index.nearest(&q.apply(p));
-        (d <= tolerance && q.apply_vector(m).dot(&self.normals[j as usize]).abs() > 0.7).then_some(d)
+        let (j, d) = self.index.nearest_within(&q.apply(p), tolerance)?;
+        (q.apply_vector(m).dot(&self.normals[j as usize]).abs() > 0.7).then_some(d)
     }
 
     /// Scores a pose `q` in [0, 1]: the mean over scan points of
@@ -279,8 +279,8 @@ impl TemplateSurface {
                 .zip(&scan.normals)
                 .enumerate()
                 .filter_map(|(i, (p, m))| {
-                    let (j, d) = self.index.nearest(p);
-                    (d <= limit && q.apply_vector(m).dot(&self.normals[j as usize]).abs() >= 0.5).then_some((i, j))
+                    let (j, _) = self.index.nearest_within(p, limit)?;
+                    (q.apply_vector(m).dot(&self.normals[j as usize]).abs() >= 0.5).then_some((i, j))
                 })
                 .collect();
             if pairs.len() < 12 {

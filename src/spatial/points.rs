@@ -54,6 +54,18 @@ impl PointIndex {
         (n.item, n.distance.sqrt())
     }
 
+    /// The nearest indexed point within `max_distance` (inclusive), if any:
+    /// the same answer as [`PointIndex::nearest`] when that one is close
+    /// enough, but a far query costs little (the search never leaves the
+    /// ball), which is what a global pose search mostly asks.
+    pub fn nearest_within(&self, q: &Point3<f64>, max_distance: f64) -> Option<(u32, f64)> {
+        let one = std::num::NonZeroUsize::MIN;
+        self.tree
+            .nearest_n_within::<SquaredEuclidean>(&[q.x, q.y, q.z], max_distance * max_distance, one, false)
+            .first()
+            .map(|n| (n.item, n.distance.sqrt()))
+    }
+
     /// The `k` nearest points, closest first: (index, distance).
     pub fn k_nearest(&self, q: &Point3<f64>, k: usize) -> Vec<(u32, f64)> {
         let Some(k) = std::num::NonZeroUsize::new(k.min(self.points.len())) else {
@@ -145,6 +157,10 @@ mod tests {
             let best = pts.iter().map(|p| (p - q).norm()).fold(f64::INFINITY, f64::min);
             assert!((d - best).abs() < 1e-12);
             assert!(((pts[i as usize] - q).norm() - best).abs() < 1e-12);
+            // Bounded: the same point inside the bound, nothing beyond it.
+            let (iw, dw) = index.nearest_within(&q, best * 1.01 + 1e-9).expect("within the bound");
+            assert!((dw - best).abs() < 1e-12 && ((pts[iw as usize] - q).norm() - best).abs() < 1e-12);
+            assert_eq!(index.nearest_within(&q, best * 0.99), None);
             let knn = index.k_nearest(&q, 5);
             assert_eq!(knn.len(), 5);
             assert!(knn.windows(2).all(|w| w[0].1 <= w[1].1));
