@@ -158,6 +158,15 @@ fn scans_without_one_face_are_refused() {
     };
     let e = detect_landmarks(&template, Some(&prior), &s.scan, &bad).unwrap_err();
     assert!(e.to_string().contains("tolerance_iod"), "{e}");
+    let bad = DetectionOptions {
+        prior_fit: morphface::model::prior::PriorFitOptions {
+            point_weight: -1.0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let e = detect_landmarks(&template, Some(&prior), &s.scan, &bad).unwrap_err();
+    assert!(e.to_string().contains("point_weight"), "{e}");
 }
 
 /// A scan that shows the head but not its face (everything within 1.3

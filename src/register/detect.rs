@@ -90,6 +90,15 @@ pub struct DetectionOptions {
     /// ([`super::RegistrationOptions::scan_resolution`]); `None`: as it is.
     /// A dense scan's surface index then costs a fraction of the raw one's.
     pub scan_resolution: Option<f64>,
+    /// The prior fit that reads the shape off the scan from the found pose.
+    /// Twice the registration's iterations: without landmarks only the
+    /// surface moves the face, and it moves it slowly (facebench, mean
+    /// visible error of the registration that follows, at 60 / 120
+    /// iterations: any pose 4.22 / 3.88 mm, its held-out seeds without the
+    /// crop that shows 33 face vertices 1.90 / 1.51; upright scans lose a
+    /// little: dev 1.202 / 1.226, held-out 1.513 / 1.574). It costs about
+    /// 0.12 s.
+    pub prior_fit: PriorFitOptions,
 }
 
 impl Default for DetectionOptions {
@@ -115,6 +124,11 @@ impl Default for DetectionOptions {
             landmark_weight: 0.1,
             uncertain_coverage: 0.2,
             scan_resolution: Some(0.6),
+            prior_fit: PriorFitOptions {
+                iterations: 120,
+                coarse_iterations: 104,
+                ..PriorFitOptions::default()
+            },
         }
     }
 }
@@ -367,12 +381,21 @@ pub fn detect_landmarks(
         ("shown_distance_iod", options.shown_distance_iod),
         ("landmark_weight", options.landmark_weight),
         ("uncertain_coverage", options.uncertain_coverage),
+        ("prior_fit.noise_iod", options.prior_fit.noise_iod),
+        ("prior_fit.robust_scale", options.prior_fit.robust_scale),
     ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(RegisterError::Invalid(format!(
                 "{what} must be positive and finite, got {v}"
             )));
         }
+    }
+    let fit = &options.prior_fit;
+    if fit.iterations == 0 || !(fit.point_weight.is_finite() && fit.point_weight >= 0.0) {
+        return Err(RegisterError::Invalid(format!(
+            "prior_fit needs at least one iteration and a finite non-negative point_weight, got {} and {}",
+            fit.iterations, fit.point_weight
+        )));
     }
     let tpos = &template.mesh.positions;
     let landmark = |l: usize| {
@@ -653,7 +676,7 @@ pub fn detect_landmarks(
                 &template.landmarks,
                 &target,
                 &prior_to_scan,
-                &PriorFitOptions::default(),
+                &options.prior_fit,
             )
             .positions
         }
