@@ -314,7 +314,7 @@ pub struct PriorFitOptions {
     /// landmarks 4.67 / 4.22 mm, dev without landmarks 1.270 / 1.202, its
     /// held-out seeds 1.618 / 1.513; with landmarks dev 0.915 / 0.902 and
     /// held-out 0.965 / 0.967. Lower still (0.01) sends scans that show
-    /// little of the face astray. Non-negative.
+    /// little of the face astray.
     pub point_weight: f64,
 }
 
@@ -338,6 +338,45 @@ impl Default for PriorFitOptions {
             point_to_plane_pose: true,
             point_weight: 0.03,
         }
+    }
+}
+
+impl PriorFitOptions {
+    /// Checks the settings; the error names the first one out of range.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.iterations == 0 || self.stride == 0 {
+            return Err(format!(
+                "iterations and stride must be at least 1, got {} and {}",
+                self.iterations, self.stride
+            ));
+        }
+        let positive = [
+            ("noise_iod", self.noise_iod),
+            ("expression_sigma", self.expression_sigma),
+            ("landmark_weight[0]", self.landmark_weight[0]),
+            ("landmark_weight[1]", self.landmark_weight[1]),
+            ("distance_limit[0]", self.distance_limit[0]),
+            ("distance_limit[1]", self.distance_limit[1]),
+            ("robust_scale", self.robust_scale),
+            ("detail_width_iod", self.detail_width_iod),
+        ];
+        let non_negative = [
+            ("size_sigma", self.size_sigma),
+            ("detail_sd_iod", self.detail_sd_iod),
+            ("landmark_noise_iod", self.landmark_noise_iod),
+            ("point_weight", self.point_weight),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be positive and finite, got {v}"));
+            }
+        }
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be non-negative and finite, got {v}"));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -1000,6 +1039,50 @@ fn unit_box_solve(n: &DMatrix<f64>, g: &DVector<f64>) -> Option<DVector<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fit_options_out_of_range_are_named() {
+        assert_eq!(PriorFitOptions::default().validate(), Ok(()));
+        let bad = |o: PriorFitOptions, name: &str| {
+            let e = o.validate().unwrap_err();
+            assert!(e.contains(name), "{e}");
+        };
+        bad(
+            PriorFitOptions {
+                iterations: 0,
+                ..Default::default()
+            },
+            "iterations",
+        );
+        bad(
+            PriorFitOptions {
+                point_weight: -0.1,
+                ..Default::default()
+            },
+            "point_weight",
+        );
+        bad(
+            PriorFitOptions {
+                noise_iod: f64::NAN,
+                ..Default::default()
+            },
+            "noise_iod",
+        );
+        bad(
+            PriorFitOptions {
+                distance_limit: [10.0, 0.0],
+                ..Default::default()
+            },
+            "distance_limit[1]",
+        );
+        bad(
+            PriorFitOptions {
+                size_sigma: f64::INFINITY,
+                ..Default::default()
+            },
+            "size_sigma",
+        );
+    }
 
     /// The box-constrained minimiser satisfies the KKT conditions: zero
     /// gradient on free unknowns, a gradient pointing out of the box on

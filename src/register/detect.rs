@@ -381,8 +381,6 @@ pub fn detect_landmarks(
         ("shown_distance_iod", options.shown_distance_iod),
         ("landmark_weight", options.landmark_weight),
         ("uncertain_coverage", options.uncertain_coverage),
-        ("prior_fit.noise_iod", options.prior_fit.noise_iod),
-        ("prior_fit.robust_scale", options.prior_fit.robust_scale),
     ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(RegisterError::Invalid(format!(
@@ -390,13 +388,10 @@ pub fn detect_landmarks(
             )));
         }
     }
-    let fit = &options.prior_fit;
-    if fit.iterations == 0 || !(fit.point_weight.is_finite() && fit.point_weight >= 0.0) {
-        return Err(RegisterError::Invalid(format!(
-            "prior_fit needs at least one iteration and a finite non-negative point_weight, got {} and {}",
-            fit.iterations, fit.point_weight
-        )));
-    }
+    options
+        .prior_fit
+        .validate()
+        .map_err(|e| RegisterError::Invalid(format!("prior_fit: {e}")))?;
     let tpos = &template.mesh.positions;
     let landmark = |l: usize| {
         template
