@@ -376,3 +376,55 @@ fn point_cloud_scans_register() {
         assert!(p2s(&r) < 1.2 * p2s(&reference) + 0.05, "{r}");
     }
 }
+
+/// The report names the schedule that followed the prior fit: the prior
+/// path's after the built-in prior, the plain method's with `--prior none`
+/// and after a prior of too few modes to hold a person's proportions (a
+/// model built from a few registrations), which still starts the fit.
+#[test]
+fn register_reports_the_schedule_its_prior_calls_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let james = common::bundled_data_dir().join("scans/james");
+    let mut few = morphface::model::prior::ShapePrior::default_ict().unwrap();
+    few.identity.truncate(7);
+    let few_path = dir.path().join("few_modes.npz");
+    few.save(&few_path, 0.0).unwrap();
+    let register = |prior: &str| -> serde_json::Value {
+        let o = morphface(&[
+            "register",
+            "--scan",
+            james.join("james.obj").to_str().unwrap(),
+            "--scan-landmarks",
+            james.join("james_landmarks_ibug68.txt").to_str().unwrap(),
+            "--prior",
+            prior,
+            "--out",
+            dir.path().join("r.ply").to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    for (prior, used, schedule) in [
+        ("auto", true, "with_prior"),
+        ("none", false, "without_prior"),
+        (few_path.to_str().unwrap(), true, "without_prior"),
+    ] {
+        let r = register(prior);
+        assert_eq!(r["used_prior"], used, "--prior {prior}");
+        assert_eq!(r["schedule"], schedule, "--prior {prior}");
+        // The plain method's schedule runs 8 stages, the prior path's 3.
+        let stages = r["iterations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i["stiffness"].as_f64().unwrap().to_bits())
+            .collect::<std::collections::BTreeSet<_>>()
+            .len();
+        assert_eq!(
+            stages,
+            if schedule == "with_prior" { 3 } else { 8 },
+            "--prior {prior}: {r}"
+        );
+    }
+}

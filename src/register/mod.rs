@@ -271,7 +271,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
     } = input;
     let mut no_progress = |_: f64| true;
     let progress = progress.unwrap_or(&mut no_progress);
-    let schedule = options.schedule(prior.is_some());
+    let schedule = options.schedule(prior);
     let detecting = matches!(landmarks, ScanLandmarks::Detected(_));
     let total_steps = (schedule.stiffness.len() * schedule.iterations_per_stage + 3 + detecting as usize) as f64;
     let mut step = 0.0;

@@ -2,6 +2,7 @@
 //! The measurements behind the defaults are in `docs/tuning.md`.
 
 use super::RegisterError;
+use crate::model::prior::ShapePrior;
 use crate::spatial::correspondence::CorrespondenceRules;
 use serde::Serialize;
 
@@ -120,8 +121,16 @@ pub struct RegistrationOptions {
     pub method: Method,
     /// The schedule of a registration that starts from a fitted prior.
     pub with_prior: Schedule,
-    /// The schedule of one that starts from the aligned template.
+    /// The schedule of one that starts from the aligned template, or from a
+    /// prior of fewer than `with_prior_min_modes` identity modes.
     pub without_prior: Schedule,
+    /// The fewest identity modes a prior needs for its fit to be followed by
+    /// `with_prior`'s short, loose schedule. A prior of fewer modes (a model
+    /// built from a few registered faces: the bootstrapping's second round)
+    /// gives a start that lacks the person's proportions, which
+    /// `without_prior`'s longer, stiffer schedule still corrects; 0: every
+    /// prior takes `with_prior`.
+    pub with_prior_min_modes: usize,
     /// Weight β tying the auxiliary normals to the previous iterate's.
     pub normal_weight: f64,
     /// Correspondence rules; the distance limit shrinks from `distance_limit[0]`
@@ -152,6 +161,7 @@ impl Default for RegistrationOptions {
             method: Method::Laplacian,
             with_prior: Schedule::with_prior(),
             without_prior: Schedule::without_prior(),
+            with_prior_min_modes: 30,
             normal_weight: 1.0,
             rules: CorrespondenceRules::default(),
             distance_limit: [10.0, 4.0],
@@ -165,9 +175,11 @@ impl Default for RegistrationOptions {
 }
 
 impl RegistrationOptions {
-    /// The schedule a registration with or without a prior follows.
-    pub fn schedule(&self, has_prior: bool) -> &Schedule {
-        if has_prior {
+    /// The schedule a registration follows: `with_prior` after the fit of a
+    /// prior of at least `with_prior_min_modes` identity modes, else
+    /// `without_prior`.
+    pub fn schedule(&self, prior: Option<&ShapePrior>) -> &Schedule {
+        if prior.is_some_and(|p| p.identity.len() >= self.with_prior_min_modes) {
             &self.with_prior
         } else {
             &self.without_prior
@@ -202,5 +214,35 @@ impl RegistrationOptions {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::prior::ExpressionKind;
+    use nalgebra::Point3;
+
+    fn prior_of(modes: usize) -> ShapePrior {
+        ShapePrior {
+            mean: vec![Point3::origin(); 4],
+            identity: vec![vec![0.0; 12]; modes],
+            expressions: Vec::new(),
+            expression_kind: ExpressionKind::Gaussian,
+        }
+    }
+
+    #[test]
+    fn priors_of_few_modes_take_the_plain_schedule() {
+        let o = RegistrationOptions::default();
+        assert_eq!(o.schedule(None), &o.without_prior);
+        assert_eq!(o.schedule(Some(&prior_of(7))), &o.without_prior);
+        assert_eq!(o.schedule(Some(&prior_of(o.with_prior_min_modes))), &o.with_prior);
+        assert_eq!(o.schedule(Some(&prior_of(100))), &o.with_prior);
+        let every_prior = RegistrationOptions {
+            with_prior_min_modes: 0,
+            ..Default::default()
+        };
+        assert_eq!(every_prior.schedule(Some(&prior_of(0))), &every_prior.with_prior);
     }
 }

@@ -85,6 +85,11 @@ pub(crate) fn register(
         scan_resolution,
         ..Default::default()
     };
+    let schedule = if options.schedule(prior.as_ref()) == &options.with_prior {
+        "with_prior"
+    } else {
+        "without_prior"
+    };
     let input = RegistrationInput::new(&template, &scan, landmarks)
         .with_prior(prior.as_ref())
         .with_options(options);
@@ -126,6 +131,9 @@ pub(crate) fn register(
         timings: &'a morphface::register::Timings,
         iterations: &'a [morphface::register::IterationLog],
         used_prior: bool,
+        /// The stage schedule that followed: `with_prior` after the fit of a
+        /// prior of enough modes, else `without_prior` (the plain method's).
+        schedule: &'static str,
         /// `given` (the scan's landmark file) or `detected` (see `detection`).
         landmarks: &'static str,
         detection: Option<&'a morphface::register::detect::Detection>,
@@ -145,6 +153,7 @@ pub(crate) fn register(
         timings: &r.timings,
         iterations: &r.log,
         used_prior: prior.is_some(),
+        schedule,
         landmarks: if r.detection.is_some() { "detected" } else { "given" },
         detection: r.detection.as_ref(),
     };
