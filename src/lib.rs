@@ -29,6 +29,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod apps;
+mod checks;
 pub mod face;
 pub mod ffi;
 pub mod io;

@@ -350,33 +350,28 @@ impl PriorFitOptions {
                 self.iterations, self.stride
             ));
         }
-        let positive = [
-            ("noise_iod", self.noise_iod),
-            ("expression_sigma", self.expression_sigma),
-            ("landmark_weight[0]", self.landmark_weight[0]),
-            ("landmark_weight[1]", self.landmark_weight[1]),
-            ("distance_limit[0]", self.distance_limit[0]),
-            ("distance_limit[1]", self.distance_limit[1]),
-            ("robust_scale", self.robust_scale),
-            ("detail_width_iod", self.detail_width_iod),
-        ];
-        let non_negative = [
-            ("size_sigma", self.size_sigma),
-            ("detail_sd_iod", self.detail_sd_iod),
-            ("landmark_noise_iod", self.landmark_noise_iod),
-            ("point_weight", self.point_weight),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be positive and finite, got {v}"));
-            }
-        }
-        for (name, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} must be non-negative and finite, got {v}"));
-            }
-        }
-        Ok(())
+        crate::checks::positive(
+            "",
+            &[
+                ("noise_iod", self.noise_iod),
+                ("expression_sigma", self.expression_sigma),
+                ("landmark_weight[0]", self.landmark_weight[0]),
+                ("landmark_weight[1]", self.landmark_weight[1]),
+                ("distance_limit[0]", self.distance_limit[0]),
+                ("distance_limit[1]", self.distance_limit[1]),
+                ("robust_scale", self.robust_scale),
+                ("detail_width_iod", self.detail_width_iod),
+            ],
+        )?;
+        crate::checks::non_negative(
+            "",
+            &[
+                ("size_sigma", self.size_sigma),
+                ("detail_sd_iod", self.detail_sd_iod),
+                ("landmark_noise_iod", self.landmark_noise_iod),
+                ("point_weight", self.point_weight),
+            ],
+        )
     }
 }
 

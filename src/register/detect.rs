@@ -371,23 +371,21 @@ pub fn detect_landmarks(
             "detection needs at least one direction, roll and candidate, and 12 scan points per stage".into(),
         ));
     }
-    for (what, v) in [
-        ("tolerance_iod", options.tolerance_iod),
-        ("min_score", options.min_score),
-        ("size_sd", options.size_sd),
-        ("second_face_ratio", options.second_face_ratio),
-        ("second_face_new", options.second_face_new),
-        ("ambiguous_ratio", options.ambiguous_ratio),
-        ("shown_distance_iod", options.shown_distance_iod),
-        ("landmark_weight", options.landmark_weight),
-        ("uncertain_coverage", options.uncertain_coverage),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(RegisterError::Invalid(format!(
-                "{what} must be positive and finite, got {v}"
-            )));
-        }
-    }
+    crate::checks::positive(
+        "",
+        &[
+            ("tolerance_iod", options.tolerance_iod),
+            ("min_score", options.min_score),
+            ("size_sd", options.size_sd),
+            ("second_face_ratio", options.second_face_ratio),
+            ("second_face_new", options.second_face_new),
+            ("ambiguous_ratio", options.ambiguous_ratio),
+            ("shown_distance_iod", options.shown_distance_iod),
+            ("landmark_weight", options.landmark_weight),
+            ("uncertain_coverage", options.uncertain_coverage),
+        ],
+    )
+    .map_err(RegisterError::Invalid)?;
     options
         .prior_fit
         .validate()

@@ -2,6 +2,7 @@
 //! The measurements behind the defaults are in `docs/tuning.md`.
 
 use super::RegisterError;
+use crate::checks::non_negative;
 use crate::model::prior::ShapePrior;
 use crate::spatial::correspondence::CorrespondenceRules;
 use serde::Serialize;
@@ -102,16 +103,7 @@ impl Schedule {
                 ("scan_to_template", self.scan_to_template),
             ],
         )
-    }
-}
-
-/// Checks that each named value is finite and non-negative, naming the first that is not.
-pub(crate) fn non_negative(prefix: &str, values: &[(&str, f64)]) -> Result<(), RegisterError> {
-    match values.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
-        Some((what, v)) => Err(RegisterError::Invalid(format!(
-            "{prefix}{what} must be finite and non-negative, got {v}"
-        ))),
-        None => Ok(()),
+        .map_err(RegisterError::Invalid)
     }
 }
 
@@ -198,7 +190,8 @@ impl RegistrationOptions {
                 ("distance_limit[1]", self.distance_limit[1]),
                 ("constraint_weight", self.constraint_weight),
             ],
-        )?;
+        )
+        .map_err(RegisterError::Invalid)?;
         if let Some(k) = self.scan_resolution {
             if !(k.is_finite() && k > 0.0) {
                 return Err(RegisterError::Invalid(format!(
