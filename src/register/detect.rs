@@ -11,7 +11,8 @@
 //!    that direction. Each start is refined by point-to-plane ICP on a
 //!    subsample of the scan and scored by the fraction of face points with
 //!    a scan point close by whose normal agrees. The best starts are
-//!    refined further, the scale with them.
+//!    refined further, the scale with them, and (in a known unit) once more
+//!    at the unit's size: a head's size prior ranks the two.
 //! 3. **Shape**: the shape prior (when there is one) fitted from that pose,
 //!    without landmarks.
 //! 4. **Landmarks**: the fitted face's landmark vertices; one the scan does
@@ -551,36 +552,45 @@ pub fn detect_landmarks(
         }
         // The pose q takes the scan to the template's frame: its scale is the inverse.
         let q_bounds = (1.0 / (scale_guess * spread), spread / scale_guess);
+        // Ranked with a prior on the head's size when the unit is known: the
+        // score alone favours a larger template, which covers more of the
+        // scan (hair, the neck) at the price of sliding the face. For the
+        // same reason a pose is also refined at the unit's size, and the
+        // better-ranked of the two kept: a right pose whose free scale
+        // drifted would otherwise lose to a wrong one of a likelier size.
+        let ranked = |pose: Similarity| {
+            let score = surface.score(&pose, &refine_scan, tolerance);
+            let rank = if snapped {
+                let log_size = (1.0 / (pose.scale * scale_guess)).ln();
+                score * (-0.5 * (log_size / options.size_sd).powi(2)).exp()
+            } else {
+                score
+            };
+            Candidate { pose, score, rank }
+        };
         let mut refined: Vec<Candidate> = crate::parallel::install(|| {
             distinct
                 .par_iter()
                 .map(|c| {
-                    let pose = surface.refine(
-                        c.pose,
-                        &refine_scan,
-                        options.refine_iterations,
-                        0.15 * iod_t,
-                        0.04 * iod_t,
-                        Some(q_bounds),
-                    );
-                    let score = surface.score(&pose, &refine_scan, tolerance);
-                    Candidate {
-                        pose,
-                        score,
-                        rank: score,
+                    let refine = |bounds| {
+                        surface.refine(
+                            c.pose,
+                            &refine_scan,
+                            options.refine_iterations,
+                            0.15 * iod_t,
+                            0.04 * iod_t,
+                            bounds,
+                        )
+                    };
+                    let free = ranked(refine(Some(q_bounds)));
+                    if !snapped {
+                        return free;
                     }
+                    let fixed = ranked(refine(None));
+                    if fixed.rank > free.rank { fixed } else { free }
                 })
                 .collect()
         });
-        // Ranked with a prior on the head's size when the unit is known: the
-        // score alone favours a larger template, which covers more of the
-        // scan (hair, the neck) at the price of sliding the face.
-        if snapped {
-            for c in &mut refined {
-                let log_size = (1.0 / (c.pose.scale * scale_guess)).ln();
-                c.rank = c.score * (-0.5 * (log_size / options.size_sd).powi(2)).exp();
-            }
-        }
         refined.sort_by(|a, b| b.rank.total_cmp(&a.rank));
         refined
     };
