@@ -84,7 +84,7 @@ pub struct DetectionOptions {
     pub landmark_weight: f64,
     /// A face coverage ([`Detection::face_coverage`]) below this makes the
     /// detection `uncertain` (facebench's any-pose scans from behind the
-    /// head: 0.01-0.14; every scan that shows the face: 0.29 or more).
+    /// head: 0.00-0.24; every scan that shows the face: 0.29 or more).
     pub uncertain_coverage: f64,
     /// The prior fit after the search reads the scan resampled to this many
     /// mean template edges, as the registration does
