@@ -192,21 +192,15 @@ impl RegistrationOptions {
             ],
         )
         .map_err(RegisterError::Invalid)?;
-        if let Some(k) = self.scan_resolution {
-            if !(k.is_finite() && k > 0.0) {
-                return Err(RegisterError::Invalid(format!(
-                    "scan_resolution must be positive and finite, got {k}"
-                )));
-            }
-        }
-        if let Some(k) = self.clean_distance_iod {
-            if !(k.is_finite() && k > 0.0) {
-                return Err(RegisterError::Invalid(format!(
-                    "clean_distance_iod must be positive and finite, got {k}"
-                )));
-            }
-        }
-        Ok(())
+        // The optional settings, where they are set.
+        let set: Vec<(&str, f64)> = [
+            ("scan_resolution", self.scan_resolution),
+            ("clean_distance_iod", self.clean_distance_iod),
+        ]
+        .into_iter()
+        .filter_map(|(what, v)| Some((what, v?)))
+        .collect();
+        crate::checks::positive("", &set).map_err(RegisterError::Invalid)
     }
 }
 
@@ -237,5 +231,31 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(every_prior.schedule(Some(&prior_of(0))), &every_prior.with_prior);
+    }
+
+    #[test]
+    fn optional_settings_out_of_range_are_named() {
+        let message = |o: RegistrationOptions| match o.validate() {
+            Err(RegisterError::Invalid(m)) => m,
+            other => panic!("expected an invalid setting, got {other:?}"),
+        };
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let o = RegistrationOptions {
+                scan_resolution: Some(bad),
+                ..Default::default()
+            };
+            assert!(message(o).starts_with("scan_resolution must be positive"), "{bad}");
+            let o = RegistrationOptions {
+                clean_distance_iod: Some(bad),
+                ..Default::default()
+            };
+            assert!(message(o).starts_with("clean_distance_iod must be positive"), "{bad}");
+        }
+        let unset = RegistrationOptions {
+            scan_resolution: None,
+            clean_distance_iod: None,
+            ..Default::default()
+        };
+        assert!(unset.validate().is_ok());
     }
 }
