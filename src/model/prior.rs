@@ -414,309 +414,353 @@ pub fn fit_prior(
     initial: &Similarity,
     options: &PriorFitOptions,
 ) -> PriorFit {
-    let (scan, scan_landmarks, edge) = (target.scan, target.landmarks, target.edge);
-    let n = prior.mean.len();
-    let (kid, kex) = (prior.identity.len(), prior.expressions.len());
-    // One more unknown after the modes: a relative size change δ of the mean
-    // about its centroid. The landmark similarity's scale carries the
-    // annotation noise and the identity's own size; as a linear mode, fitted
-    // with the others, δ takes what the size modes cannot (a scale update by
-    // Umeyama on closest points would be biased by their sliding).
-    let with_size = options.size_sigma > 0.0;
-    let size_col = kid + kex;
-    let iod_template = crate::face::inter_ocular_distance(
-        &landmarks
-            .iter()
-            .map(|&v| {
-                if v == u32::MAX {
-                    Point3::origin()
-                } else {
-                    prior.mean[v as usize]
-                }
-            })
-            .collect::<Vec<_>>(),
-    );
-    let iod_template = if iod_template.is_finite() && iod_template > 0.0 {
-        iod_template
-    } else {
-        1.0
-    };
-    // Personal detail outside the prior's span (every real face has some):
-    // smooth bumps along the mean face's normals, Gaussian radial basis
-    // functions at `detail_modes` centres spread over the mean face. Fitted
-    // with the modes, they take the part of the surface the modes cannot
-    // explain, which the modes would otherwise absorb by sliding the face
-    // tangentially (the largest error of a prior fit to off-model faces).
-    let detail = DetailBasis::new(prior, triangles, options, iod_template);
-    let det0 = size_col + usize::from(with_size);
-    let k = det0 + detail.count();
-    let centroid = Point3::from(prior.mean.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / n.max(1) as f64);
-    let lm_pairs: Vec<(usize, Point3<f64>)> = landmarks
-        .iter()
-        .zip(scan_landmarks)
-        .filter(|(v, q)| **v != u32::MAX && q.iter().all(|x| x.is_finite()))
-        .map(|(&v, q)| (v as usize, *q))
-        .collect();
-    // The sample of vertices in the solve, with B restricted to it (3|S| × k).
-    let level = |stride: usize| {
-        let mut sample: Vec<usize> = (0..n).step_by(stride.max(1)).collect();
-        sample.extend(lm_pairs.iter().map(|(v, _)| *v));
-        sample.sort_unstable();
-        sample.dedup();
-        let slot: std::collections::HashMap<usize, usize> = sample.iter().enumerate().map(|(r, &v)| (v, r)).collect();
-        let mut b = faer::Mat::<f64>::zeros(3 * sample.len(), k);
-        for (j, mode) in prior.identity.iter().chain(&prior.expressions).enumerate() {
-            let col = crate::linalg::column_mut(b.as_mut(), j);
-            for (r, &v) in sample.iter().enumerate() {
-                for c in 0..3 {
-                    col[3 * r + c] = mode[3 * v + c] as f64;
-                }
-            }
-        }
-        if with_size {
-            let col = crate::linalg::column_mut(b.as_mut(), size_col);
-            for (r, &v) in sample.iter().enumerate() {
-                for c in 0..3 {
-                    col[3 * r + c] = prior.mean[v][c] - centroid[c];
-                }
-            }
-        }
-        for j in 0..detail.count() {
-            let col = crate::linalg::column_mut(b.as_mut(), det0 + j);
-            for (r, &v) in sample.iter().enumerate() {
-                let (phi, n) = (detail.value(v, j), detail.normals[v]);
-                for c in 0..3 {
-                    col[3 * r + c] = phi * n[c];
-                }
-            }
-        }
-        // Fixed parts of the normal equations: BᵀB (the weak point-to-point
-        // pull acts on every sample vertex) and Σ B_lᵀ B_l over the landmark rows.
-        let btb = crate::linalg::self_gram(faer::Mat::<f32>::from_fn(b.nrows(), k, |r, j| b[(r, j)] as f32).as_ref());
-        let mut lm_rows = faer::Mat::<f64>::zeros(3 * lm_pairs.len(), k);
-        for (i, (v, _)) in lm_pairs.iter().enumerate() {
-            let r = slot[v];
-            for j in 0..k {
-                for c in 0..3 {
-                    lm_rows[(3 * i + c, j)] = b[(3 * r + c, j)];
-                }
-            }
-        }
-        let lm_gram = crate::linalg::self_gram(lm_rows.as_ref());
-        let rows: Vec<f64> = (0..b.nrows())
-            .flat_map(|r| (0..k).map(move |j| (r, j)))
-            .map(|(r, j)| b[(r, j)])
-            .collect();
-        Level {
-            sample,
-            slot,
-            rows,
-            btb,
-            lm_gram,
-        }
-    };
-    // Early iterations, far from the answer, on a sparser sample.
-    let coarse_iterations = options.coarse_iterations.min(options.iterations);
-    let (coarse, fine) =
-        crate::parallel::install(|| rayon::join(|| level(options.stride * 3), || level(options.stride)));
-    // The instance of the unknowns `x` in the prior's frame.
-    let instance = |x: &DVector<f64>| -> Vec<Point3<f64>> {
-        let mut inst = prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..kid + kex]);
-        if with_size {
-            let d = x[size_col];
-            for (p, m) in inst.iter_mut().zip(&prior.mean) {
-                *p += (m - centroid) * d;
-            }
-        }
-        detail.add_to(&x.as_slice()[det0..], &mut inst);
-        inst
-    };
-    let sigma = options.noise_iod * iod_template;
-    let mut x = DVector::<f64>::zeros(k);
-    let mut t = *initial;
-    let mut mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
-    let mut normals = Vec::new();
-    const NORMAL_REFRESH: usize = 8;
-    let rules = CorrespondenceRules::default();
-    let mut previous: Option<Vec<correspondence::Correspondence>> = None;
-    // B x after the last iteration's solve: the next one starts from it
-    // unless the sample changes.
-    let mut solved_displacement: Option<Vec<nalgebra::Vector3<f64>>> = None;
-    let trust_iteration = coarse_iterations / 2;
-    let mut landmark_trust = 1.0;
-    for iter in 0..options.iterations {
-        let level = if iter < coarse_iterations { &coarse } else { &fine };
-        let (sample, slot) = (&level.sample, &level.slot);
-        if iter == coarse_iterations {
-            previous = None;
-        }
-        let s = if options.iterations > 1 {
-            iter as f64 / (options.iterations - 1) as f64
+    PriorFitBasis::new(prior, triangles, landmarks, target.landmarks, options).fit(target, initial)
+}
+
+/// The part of a prior fit that does not depend on the scan: the detail
+/// basis, the modes at the solve's two vertex samples and their Gram
+/// matrices (tens of milliseconds). A registration builds it while the scan
+/// is still being cleaned.
+pub(crate) struct PriorFitBasis<'a> {
+    prior: &'a ShapePrior,
+    triangles: &'a [[u32; 3]],
+    options: PriorFitOptions,
+    /// `(landmark index, template vertex)` of the landmarks in the fit:
+    /// those with a template vertex and a finite scan position.
+    landmarks: Vec<(usize, usize)>,
+    detail: DetailBasis,
+    coarse: Level,
+    fine: Level,
+    centroid: Point3<f64>,
+    iod_template: f64,
+    /// Identity and expression mode counts; the size unknown's column, the
+    /// first detail column and the number of unknowns.
+    kid: usize,
+    kex: usize,
+    size_col: usize,
+    det0: usize,
+    k: usize,
+}
+
+impl<'a> PriorFitBasis<'a> {
+    /// The basis of a fit with these landmarks; only which of
+    /// `scan_landmarks` are finite matters here. [`fit`](Self::fit) needs a
+    /// target whose landmarks are finite at the same places.
+    pub(crate) fn new(
+        prior: &'a ShapePrior,
+        triangles: &'a [[u32; 3]],
+        landmarks: &[u32],
+        scan_landmarks: &[Point3<f64>],
+        options: &PriorFitOptions,
+    ) -> PriorFitBasis<'a> {
+        let n = prior.mean.len();
+        let (kid, kex) = (prior.identity.len(), prior.expressions.len());
+        // One more unknown after the modes: a relative size change δ of the mean
+        // about its centroid. The landmark similarity's scale carries the
+        // annotation noise and the identity's own size; as a linear mode, fitted
+        // with the others, δ takes what the size modes cannot (a scale update by
+        // Umeyama on closest points would be biased by their sliding).
+        let with_size = options.size_sigma > 0.0;
+        let size_col = kid + kex;
+        let iod_template = crate::face::inter_ocular_distance(
+            &landmarks
+                .iter()
+                .map(|&v| {
+                    if v == u32::MAX {
+                        Point3::origin()
+                    } else {
+                        prior.mean[v as usize]
+                    }
+                })
+                .collect::<Vec<_>>(),
+        );
+        let iod_template = if iod_template.is_finite() && iod_template > 0.0 {
+            iod_template
         } else {
             1.0
         };
-        let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
-        let lm_weight_scheduled =
-            options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
-        // The instance's displacement at the sample (B x); its normals from
-        // the whole instance every few iterations only (they turn slowly,
-        // and only the 60° compatibility rule reads them), in between turned
-        // with the similarity.
-        let displacement = match solved_displacement.take() {
-            Some(d) if iter != coarse_iterations => d,
-            _ => level.displacement(&x),
+        // Personal detail outside the prior's span (every real face has some):
+        // smooth bumps along the mean face's normals, Gaussian radial basis
+        // functions at `detail_modes` centres spread over the mean face. Fitted
+        // with the modes, they take the part of the surface the modes cannot
+        // explain, which the modes would otherwise absorb by sliding the face
+        // tangentially (the largest error of a prior fit to off-model faces).
+        let detail = DetailBasis::new(prior, triangles, options, iod_template);
+        let det0 = size_col + usize::from(with_size);
+        let k = det0 + detail.count();
+        let centroid =
+            Point3::from(prior.mean.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / n.max(1) as f64);
+        let landmarks: Vec<(usize, usize)> = landmarks
+            .iter()
+            .zip(scan_landmarks)
+            .enumerate()
+            .filter(|(_, (v, q))| **v != u32::MAX && q.iter().all(|x| x.is_finite()))
+            .map(|(l, (&v, _))| (l, v as usize))
+            .collect();
+        let columns = Columns {
+            prior,
+            detail: &detail,
+            with_size,
+            size_col,
+            det0,
+            k,
+            centroid,
         };
-        if iter % NORMAL_REFRESH == 0 || iter == coarse_iterations {
-            mesh.positions = instance(&x);
-            normals = vertex_normals(&mesh, NormalWeighting::Angle);
-        }
-        let q: Vec<Point3<f64>> = sample
-            .iter()
-            .zip(&displacement)
-            .map(|(&v, d)| t.apply(&(prior.mean[v] + d)))
-            .collect();
-        if iter == trust_iteration && !lm_pairs.is_empty() && options.landmark_noise_iod > 0.0 {
-            // Far enough for the shape to be the person's, not yet fitted to the last millimetre.
-            let mut residuals: Vec<f64> = lm_pairs.iter().map(|(v, ql)| (q[slot[v]] - ql).norm()).collect();
-            residuals.sort_by(f64::total_cmp);
-            let median = residuals[residuals.len() / 2];
-            let expected = options.landmark_noise_iod * iod_template * t.scale;
-            if median > expected {
-                landmark_trust = (expected / median).powi(4);
-            }
-        }
-        let lm_weight = lm_weight_scheduled * landmark_trust;
-        let qn: Vec<_> = sample
-            .iter()
-            .map(|&v| (t.rotation * normals[v]).try_normalize(0.0).unwrap_or_default())
-            .collect();
-        let mut r = rules.clone();
-        r.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
-        // Occluders and hair sit millimetres off the skin: robust weights keep them from dragging the fit.
-        r.robust = Some(crate::spatial::correspondence::RobustWeight::GemanMcClure {
-            scale: options.robust_scale * edge,
+        let lm_vertices: Vec<usize> = landmarks.iter().map(|&(_, v)| v).collect();
+        // Early iterations, far from the answer, on a sparser sample.
+        let (coarse, fine) = crate::parallel::install(|| {
+            rayon::join(
+                || Level::new(&columns, options.stride * 3, &lm_vertices),
+                || Level::new(&columns, options.stride, &lm_vertices),
+            )
         });
-        let (corr, _) =
-            correspondence::find_hinted(&q, &qn, &Target::Surface(scan), &r, edge, None, previous.as_deref());
-        // Each accepted closest point contributes its residual along the scan
-        // normal (tangential sliding costs nothing, which removes the bias of
-        // point-to-point closest points); every sample vertex a weak
-        // point-to-point pull (weight `point_weight`) towards its closest point,
-        // shortened by the robust weight, or towards where it is when it has
-        // none (a proximal term: no force at a fixed point); each landmark a
-        // point-to-point term. The normal equations are PᵀP + point_weight BᵀB
-        // + γ Σ B_lᵀ B_l, with P the rows √w nᵀ B_r of the accepted
-        // points: only PᵀP changes from one iteration to the next.
-        let point_weight = options.point_weight;
-        let inv = t.inverse();
-        let accepted = corr.iter().filter(|c| c.status == Status::Accepted).count();
-        let mut p = Vec::with_capacity(accepted * k);
-        let mut w_res = vec![nalgebra::Vector3::<f64>::zeros(); sample.len()];
-        for (row, c) in corr.iter().enumerate() {
-            let v = sample[row];
-            let here = displacement[row];
-            if c.status != Status::Accepted {
-                w_res[row] += here * point_weight;
-                continue;
-            }
-            let n = inv.apply_vector(&c.normal);
-            let to_target = inv.apply(&c.target) - prior.mean[v];
-            w_res[row] += n * (c.weight * n.dot(&to_target)) + (here + (to_target - here) * c.weight) * point_weight;
-            let sw = c.weight.sqrt();
-            let (bx, by, bz) = level.block(row, k);
-            let (nx, ny, nz) = (sw * n.x, sw * n.y, sw * n.z);
-            p.extend(
-                bx.iter()
-                    .zip(by)
-                    .zip(bz)
-                    .map(|((x, y), z)| (nx * x + ny * y + nz * z) as f32),
-            );
+        PriorFitBasis {
+            prior,
+            triangles,
+            options: options.clone(),
+            landmarks,
+            detail,
+            coarse,
+            fine,
+            centroid,
+            iod_template,
+            kid,
+            kex,
+            size_col,
+            det0,
+            k,
         }
-        for (v, q) in &lm_pairs {
-            w_res[slot[v]] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
-        }
-        // In f32: the fit's largest product in about two thirds of the time
-        // (0.10-0.15 -> 0.07-0.08 s a registration); the prior's ridge
-        // dwarfs the rounding (dev suite: the same error to the micrometre).
-        let p = faer::MatRef::from_row_major_slice(&p, accepted, k);
-        let gram = crate::linalg::self_gram(p);
-        let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| {
-            gram[(i, j)] + point_weight * level.btb[(i, j)] + lm_weight * level.lm_gram[(i, j)]
-        });
-        // Bᵀ w as one product.
-        let w_flat: Vec<f64> = w_res.iter().flat_map(|g| [g.x, g.y, g.z]).collect();
-        let bt_w = crate::linalg::gram_product(
-            level.modes(k),
-            faer::MatRef::from_column_major_slice(&w_flat, w_flat.len(), 1),
-        );
-        let rhs = DVector::<f64>::from_fn(k, |j, _| bt_w[(j, 0)]);
-        for j in 0..k {
-            let prior_sd = if j < kid {
-                1.0
-            } else if j < kid + kex {
-                match prior.expression_kind {
-                    ExpressionKind::Blendshapes => options.expression_sigma,
-                    ExpressionKind::Gaussian => 1.0,
-                }
-            } else if j < det0 {
-                options.size_sigma
-            } else {
-                detail.sd
-            };
-            normal[(j, j)] += sigma * sigma / (prior_sd * prior_sd);
-        }
-        let blendshapes = prior.expression_kind == ExpressionKind::Blendshapes;
-        let bounded: Vec<bool> = (0..k).map(|j| blendshapes && j >= kid && j < kid + kex).collect();
-        if let Some(sol) = box_constrained_solve(&normal, &rhs, &bounded) {
-            x = sol;
-        }
-        // Similarity update from the accepted pairs and the landmarks, with
-        // the new instance at the sample vertices only (mean + B x).
-        let moved = level.displacement(&x);
-        let at_sample = |row: usize| prior.mean[sample[row]] + moved[row];
-        let mut src = Vec::new();
-        let mut dst = Vec::new();
-        let mut ww = Vec::new();
-        // The closest points' scan normals, for the point-to-plane step.
-        let mut scan_normals = Vec::new();
-        for (row, c) in corr.iter().enumerate() {
-            if c.status == Status::Accepted {
-                src.push(at_sample(row));
-                dst.push(c.target);
-                ww.push(c.weight);
-                scan_normals.push(c.normal);
-            }
-        }
-        for (v, q) in &lm_pairs {
-            src.push(at_sample(slot[v]));
-            dst.push(*q);
-            ww.push(lm_weight);
-        }
-        // Rotation and translation only: size is the identity modes' business
-        // (the first ICT mode is mostly scale), so the landmark scale stays.
-        if options.point_to_plane_pose {
-            t = point_to_plane_pose_step(&t, &src, &dst, &ww, &scan_normals, point_weight);
-        } else {
-            let scaled: Vec<Point3<f64>> = src.iter().map(|p| Point3::from(p.coords * t.scale)).collect();
-            if let Ok(u) = umeyama(&scaled, &dst, Some(&ww), false) {
-                t = Similarity {
-                    scale: t.scale * u.scale,
-                    rotation: u.rotation,
-                    translation: u.translation,
-                };
-            }
-        }
-        previous = Some(corr);
-        solved_displacement = Some(moved);
     }
-    let inst = instance(&x);
-    PriorFit {
-        identity: x.as_slice()[..kid].to_vec(),
-        expression: x.as_slice()[kid..kid + kex].to_vec(),
-        size_change: if with_size { x[size_col] } else { 0.0 },
-        similarity: t,
-        positions: inst.iter().map(|p| t.apply(p)).collect(),
-        landmark_trust,
+
+    /// The instance of the unknowns `x` in the prior's frame.
+    fn instance(&self, x: &DVector<f64>) -> Vec<Point3<f64>> {
+        let (kid, kex) = (self.kid, self.kex);
+        let mut inst = self.prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..kid + kex]);
+        if self.options.size_sigma > 0.0 {
+            let d = x[self.size_col];
+            for (p, m) in inst.iter_mut().zip(&self.prior.mean) {
+                *p += (m - self.centroid) * d;
+            }
+        }
+        self.detail.add_to(&x.as_slice()[self.det0..], &mut inst);
+        inst
+    }
+
+    /// Fits the prior to `target` from `initial` (the prior's frame onto the scan's).
+    pub(crate) fn fit(&self, target: &FitTarget, initial: &Similarity) -> PriorFit {
+        let (scan, edge) = (target.scan, target.edge);
+        let PriorFitBasis {
+            prior,
+            triangles,
+            ref options,
+            ref coarse,
+            ref fine,
+            iod_template,
+            kid,
+            kex,
+            det0,
+            k,
+            ..
+        } = *self;
+        let with_size = options.size_sigma > 0.0;
+        let size_col = self.size_col;
+        debug_assert!(
+            self.landmarks
+                .iter()
+                .all(|&(l, _)| target.landmarks[l].iter().all(|x| x.is_finite())),
+            "the target's landmarks are finite where the basis's are"
+        );
+        let lm_pairs: Vec<(usize, Point3<f64>)> =
+            self.landmarks.iter().map(|&(l, v)| (v, target.landmarks[l])).collect();
+        let coarse_iterations = options.coarse_iterations.min(options.iterations);
+        let sigma = options.noise_iod * iod_template;
+        let mut x = DVector::<f64>::zeros(k);
+        let mut t = *initial;
+        let mut mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
+        let mut normals = Vec::new();
+        const NORMAL_REFRESH: usize = 8;
+        let rules = CorrespondenceRules::default();
+        let mut previous: Option<Vec<correspondence::Correspondence>> = None;
+        // B x after the last iteration's solve: the next one starts from it
+        // unless the sample changes.
+        let mut solved_displacement: Option<Vec<nalgebra::Vector3<f64>>> = None;
+        let trust_iteration = coarse_iterations / 2;
+        let mut landmark_trust = 1.0;
+        for iter in 0..options.iterations {
+            let level = if iter < coarse_iterations { coarse } else { fine };
+            let (sample, slot) = (&level.sample, &level.slot);
+            if iter == coarse_iterations {
+                previous = None;
+            }
+            let s = if options.iterations > 1 {
+                iter as f64 / (options.iterations - 1) as f64
+            } else {
+                1.0
+            };
+            let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
+            let lm_weight_scheduled =
+                options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
+            // The instance's displacement at the sample (B x); its normals from
+            // the whole instance every few iterations only (they turn slowly,
+            // and only the 60° compatibility rule reads them), in between turned
+            // with the similarity.
+            let displacement = match solved_displacement.take() {
+                Some(d) if iter != coarse_iterations => d,
+                _ => level.displacement(&x),
+            };
+            if iter % NORMAL_REFRESH == 0 || iter == coarse_iterations {
+                mesh.positions = self.instance(&x);
+                normals = vertex_normals(&mesh, NormalWeighting::Angle);
+            }
+            let q: Vec<Point3<f64>> = sample
+                .iter()
+                .zip(&displacement)
+                .map(|(&v, d)| t.apply(&(prior.mean[v] + d)))
+                .collect();
+            if iter == trust_iteration && !lm_pairs.is_empty() && options.landmark_noise_iod > 0.0 {
+                // Far enough for the shape to be the person's, not yet fitted to the last millimetre.
+                let mut residuals: Vec<f64> = lm_pairs.iter().map(|(v, ql)| (q[slot[v]] - ql).norm()).collect();
+                residuals.sort_by(f64::total_cmp);
+                let median = residuals[residuals.len() / 2];
+                let expected = options.landmark_noise_iod * iod_template * t.scale;
+                if median > expected {
+                    landmark_trust = (expected / median).powi(4);
+                }
+            }
+            let lm_weight = lm_weight_scheduled * landmark_trust;
+            let qn: Vec<_> = sample
+                .iter()
+                .map(|&v| (t.rotation * normals[v]).try_normalize(0.0).unwrap_or_default())
+                .collect();
+            let mut r = rules.clone();
+            r.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
+            // Occluders and hair sit millimetres off the skin: robust weights keep them from dragging the fit.
+            r.robust = Some(crate::spatial::correspondence::RobustWeight::GemanMcClure {
+                scale: options.robust_scale * edge,
+            });
+            let (corr, _) =
+                correspondence::find_hinted(&q, &qn, &Target::Surface(scan), &r, edge, None, previous.as_deref());
+            // Each accepted closest point contributes its residual along the scan
+            // normal (tangential sliding costs nothing, which removes the bias of
+            // point-to-point closest points); every sample vertex a weak
+            // point-to-point pull (weight `point_weight`) towards its closest point,
+            // shortened by the robust weight, or towards where it is when it has
+            // none (a proximal term: no force at a fixed point); each landmark a
+            // point-to-point term. The normal equations are PᵀP + point_weight BᵀB
+            // + γ Σ B_lᵀ B_l, with P the rows √w nᵀ B_r of the accepted
+            // points: only PᵀP changes from one iteration to the next.
+            let point_weight = options.point_weight;
+            let inv = t.inverse();
+            let accepted = corr.iter().filter(|c| c.status == Status::Accepted).count();
+            let mut p = Vec::with_capacity(accepted * k);
+            let mut w_res = vec![nalgebra::Vector3::<f64>::zeros(); sample.len()];
+            for (row, c) in corr.iter().enumerate() {
+                let v = sample[row];
+                let here = displacement[row];
+                if c.status != Status::Accepted {
+                    w_res[row] += here * point_weight;
+                    continue;
+                }
+                let n = inv.apply_vector(&c.normal);
+                let to_target = inv.apply(&c.target) - prior.mean[v];
+                w_res[row] +=
+                    n * (c.weight * n.dot(&to_target)) + (here + (to_target - here) * c.weight) * point_weight;
+                let sw = c.weight.sqrt();
+                let (bx, by, bz) = level.block(row, k);
+                let (nx, ny, nz) = (sw * n.x, sw * n.y, sw * n.z);
+                p.extend(
+                    bx.iter()
+                        .zip(by)
+                        .zip(bz)
+                        .map(|((x, y), z)| (nx * x + ny * y + nz * z) as f32),
+                );
+            }
+            for (v, q) in &lm_pairs {
+                w_res[slot[v]] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
+            }
+            // In f32: the fit's largest product in about two thirds of the time
+            // (0.10-0.15 -> 0.07-0.08 s a registration); the prior's ridge
+            // dwarfs the rounding (dev suite: the same error to the micrometre).
+            let p = faer::MatRef::from_row_major_slice(&p, accepted, k);
+            let gram = crate::linalg::self_gram(p);
+            let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| {
+                gram[(i, j)] + point_weight * level.btb[(i, j)] + lm_weight * level.lm_gram[(i, j)]
+            });
+            // Bᵀ w as one product.
+            let w_flat: Vec<f64> = w_res.iter().flat_map(|g| [g.x, g.y, g.z]).collect();
+            let bt_w = crate::linalg::gram_product(
+                level.modes(k),
+                faer::MatRef::from_column_major_slice(&w_flat, w_flat.len(), 1),
+            );
+            let rhs = DVector::<f64>::from_fn(k, |j, _| bt_w[(j, 0)]);
+            for j in 0..k {
+                let prior_sd = if j < kid {
+                    1.0
+                } else if j < kid + kex {
+                    match prior.expression_kind {
+                        ExpressionKind::Blendshapes => options.expression_sigma,
+                        ExpressionKind::Gaussian => 1.0,
+                    }
+                } else if j < det0 {
+                    options.size_sigma
+                } else {
+                    self.detail.sd
+                };
+                normal[(j, j)] += sigma * sigma / (prior_sd * prior_sd);
+            }
+            let blendshapes = prior.expression_kind == ExpressionKind::Blendshapes;
+            let bounded: Vec<bool> = (0..k).map(|j| blendshapes && j >= kid && j < kid + kex).collect();
+            if let Some(sol) = box_constrained_solve(&normal, &rhs, &bounded) {
+                x = sol;
+            }
+            // Similarity update from the accepted pairs and the landmarks, with
+            // the new instance at the sample vertices only (mean + B x).
+            let moved = level.displacement(&x);
+            let at_sample = |row: usize| prior.mean[sample[row]] + moved[row];
+            let mut src = Vec::new();
+            let mut dst = Vec::new();
+            let mut ww = Vec::new();
+            // The closest points' scan normals, for the point-to-plane step.
+            let mut scan_normals = Vec::new();
+            for (row, c) in corr.iter().enumerate() {
+                if c.status == Status::Accepted {
+                    src.push(at_sample(row));
+                    dst.push(c.target);
+                    ww.push(c.weight);
+                    scan_normals.push(c.normal);
+                }
+            }
+            for (v, q) in &lm_pairs {
+                src.push(at_sample(slot[v]));
+                dst.push(*q);
+                ww.push(lm_weight);
+            }
+            // Rotation and translation only: size is the identity modes' business
+            // (the first ICT mode is mostly scale), so the landmark scale stays.
+            if options.point_to_plane_pose {
+                t = point_to_plane_pose_step(&t, &src, &dst, &ww, &scan_normals, point_weight);
+            } else {
+                let scaled: Vec<Point3<f64>> = src.iter().map(|p| Point3::from(p.coords * t.scale)).collect();
+                if let Ok(u) = umeyama(&scaled, &dst, Some(&ww), false) {
+                    t = Similarity {
+                        scale: t.scale * u.scale,
+                        rotation: u.rotation,
+                        translation: u.translation,
+                    };
+                }
+            }
+            previous = Some(corr);
+            solved_displacement = Some(moved);
+        }
+        let inst = self.instance(&x);
+        PriorFit {
+            identity: x.as_slice()[..kid].to_vec(),
+            expression: x.as_slice()[kid..kid + kex].to_vec(),
+            size_change: if with_size { x[size_col] } else { 0.0 },
+            similarity: t,
+            positions: inst.iter().map(|p| t.apply(p)).collect(),
+            landmark_trust,
+        }
     }
 }
 
@@ -795,7 +839,87 @@ struct Level {
     lm_gram: faer::Mat<f64>,
 }
 
+/// What each column of B is: the modes, the size change and the detail basis.
+struct Columns<'a> {
+    prior: &'a ShapePrior,
+    detail: &'a DetailBasis,
+    with_size: bool,
+    size_col: usize,
+    det0: usize,
+    k: usize,
+    centroid: Point3<f64>,
+}
+
 impl Level {
+    /// Every `stride`-th vertex and the landmark vertices, with B at them.
+    fn new(columns: &Columns, stride: usize, lm_vertices: &[usize]) -> Level {
+        let Columns {
+            prior,
+            detail,
+            with_size,
+            size_col,
+            det0,
+            k,
+            centroid,
+        } = *columns;
+        let n = prior.mean.len();
+        let mut sample: Vec<usize> = (0..n).step_by(stride.max(1)).collect();
+        sample.extend(lm_vertices);
+        sample.sort_unstable();
+        sample.dedup();
+        let slot: std::collections::HashMap<usize, usize> = sample.iter().enumerate().map(|(r, &v)| (v, r)).collect();
+        let mut b = faer::Mat::<f64>::zeros(3 * sample.len(), k);
+        for (j, mode) in prior.identity.iter().chain(&prior.expressions).enumerate() {
+            let col = crate::linalg::column_mut(b.as_mut(), j);
+            for (r, &v) in sample.iter().enumerate() {
+                for c in 0..3 {
+                    col[3 * r + c] = mode[3 * v + c] as f64;
+                }
+            }
+        }
+        if with_size {
+            let col = crate::linalg::column_mut(b.as_mut(), size_col);
+            for (r, &v) in sample.iter().enumerate() {
+                for c in 0..3 {
+                    col[3 * r + c] = prior.mean[v][c] - centroid[c];
+                }
+            }
+        }
+        for j in 0..detail.count() {
+            let col = crate::linalg::column_mut(b.as_mut(), det0 + j);
+            for (r, &v) in sample.iter().enumerate() {
+                let (phi, n) = (detail.value(v, j), detail.normals[v]);
+                for c in 0..3 {
+                    col[3 * r + c] = phi * n[c];
+                }
+            }
+        }
+        // Fixed parts of the normal equations: BᵀB (the weak point-to-point
+        // pull acts on every sample vertex) and Σ B_lᵀ B_l over the landmark rows.
+        let btb = crate::linalg::self_gram(faer::Mat::<f32>::from_fn(b.nrows(), k, |r, j| b[(r, j)] as f32).as_ref());
+        let mut lm_rows = faer::Mat::<f64>::zeros(3 * lm_vertices.len(), k);
+        for (i, v) in lm_vertices.iter().enumerate() {
+            let r = slot[v];
+            for j in 0..k {
+                for c in 0..3 {
+                    lm_rows[(3 * i + c, j)] = b[(3 * r + c, j)];
+                }
+            }
+        }
+        let lm_gram = crate::linalg::self_gram(lm_rows.as_ref());
+        let rows: Vec<f64> = (0..b.nrows())
+            .flat_map(|r| (0..k).map(move |j| (r, j)))
+            .map(|(r, j)| b[(r, j)])
+            .collect();
+        Level {
+            sample,
+            slot,
+            rows,
+            btb,
+            lm_gram,
+        }
+    }
+
     /// The x, y and z rows of B (each of `k` modes) at sample vertex `row`.
     fn block(&self, row: usize, k: usize) -> (&[f64], &[f64], &[f64]) {
         let (bx, rest) = self.rows[3 * row * k..3 * (row + 1) * k].split_at(k);

@@ -311,13 +311,19 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
     let aligned = align::align(template, scan_landmarks)?;
     timings.alignment = t.elapsed().as_secs_f64();
 
-    // The sparse system's analysis depends on the template's topology
-    // alone: it runs on a thread of its own while the scan is cleaned and
-    // the prior fitted (about 50 ms of a registration's wall time). Not
-    // when the library was limited to one thread: the fit then makes it.
-    let concurrent = options.method == Method::Laplacian && crate::parallel::thread_count() > 1;
+    // Two preparations depend on the template (and which landmarks the scan
+    // has) alone: the sparse system's analysis and the prior fit's basis
+    // (together about 0.1-0.15 s). Each runs on a thread of its own while
+    // the scan is cleaned, the analysis also during the prior fit. Not when
+    // the library was limited to one thread: the stages then make them.
+    let concurrent = crate::parallel::thread_count() > 1;
+    let plan_start = || {
+        prior
+            .map(|p| start::StartPlan::new(template, p, scan_landmarks, landmark_weight))
+            .transpose()
+    };
     let (prepared, start, analysed) = std::thread::scope(|scope| {
-        let analysis = concurrent.then(|| {
+        let analysis = (concurrent && options.method == Method::Laplacian).then(|| {
             // Unwinding stops in the thread: without an analysis the fit makes its own.
             scope.spawn(|| {
                 std::panic::catch_unwind(|| fit::analyse_system(&aligned.mesh))
@@ -325,19 +331,28 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
                     .flatten()
             })
         });
+        let plan = concurrent.then(|| scope.spawn(plan_start));
         let t = Instant::now();
         let prepared = clean::prepare_scan(scan, &aligned, &options)?;
         timings.cleaning = t.elapsed().as_secs_f64();
         tick()?;
         let t = Instant::now();
-        let start = start::start_shape(
-            template,
-            prior,
-            &aligned,
-            &prepared.surface,
-            scan_landmarks,
-            landmark_weight,
-        )?;
+        // A panic in the thread goes on in this one, as if the plan were made here.
+        let plan = match plan {
+            Some(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))?,
+            None => plan_start()?,
+        };
+        let start = match &plan {
+            Some(plan) => plan.fit(&aligned, &prepared.surface, scan_landmarks),
+            None => start::start_shape(
+                template,
+                None,
+                &aligned,
+                &prepared.surface,
+                scan_landmarks,
+                landmark_weight,
+            )?,
+        };
         timings.prior = t.elapsed().as_secs_f64();
         tick()?;
         let analysed = analysis.and_then(|h| h.join().ok()).flatten();

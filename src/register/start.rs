@@ -5,7 +5,7 @@
 use super::RegisterError;
 use super::align::Aligned;
 use super::template::Template;
-use crate::model::prior::{FitTarget, PriorFitOptions, ShapePrior, fit_prior};
+use crate::model::prior::{FitTarget, PriorFitBasis, PriorFitOptions, ShapePrior};
 use crate::rigid::Similarity;
 use crate::spatial::SurfaceIndex;
 use nalgebra::Point3;
@@ -34,41 +34,72 @@ pub fn start_shape(
     scan_landmarks: &[Point3<f64>],
     landmark_weight: f64,
 ) -> Result<StartShape, RegisterError> {
-    let Some(prior) = prior else {
-        return Ok(StartShape {
+    match prior {
+        None => Ok(StartShape {
             positions: aligned.mesh.positions.clone(),
             landmark_trust: 1.0,
-        });
-    };
-    check_topology(prior, template)?;
-    // The prior may live in another frame and unit than the template (a
-    // model built from registered scans in mm): same topology, so all
-    // vertices give the similarity between them.
-    let prior_to_scan = aligned
-        .transform
-        .then_after(&prior_frame(prior, &template.mesh.positions)?);
-    let target = FitTarget {
-        scan,
-        landmarks: scan_landmarks,
-        edge: aligned.edge,
-    };
-    let defaults = PriorFitOptions::default();
-    let options = PriorFitOptions {
-        landmark_weight: defaults.landmark_weight.map(|w| w * landmark_weight),
-        ..defaults
-    };
-    let fit = fit_prior(
-        prior,
-        &aligned.mesh.triangles,
-        &template.landmarks,
-        &target,
-        &prior_to_scan,
-        &options,
-    );
-    Ok(StartShape {
-        positions: fit.positions,
-        landmark_trust: fit.landmark_trust,
-    })
+        }),
+        Some(prior) => {
+            Ok(StartPlan::new(template, prior, scan_landmarks, landmark_weight)?.fit(aligned, scan, scan_landmarks))
+        }
+    }
+}
+
+/// The half of [`start_shape`] with a prior that needs no scan: the prior's
+/// frame and the fit's basis ([`PriorFitBasis`]). [`super::register`]
+/// builds it while the scan is being cleaned.
+pub(crate) struct StartPlan<'a> {
+    basis: PriorFitBasis<'a>,
+    /// Takes the prior's frame onto the template's.
+    prior_to_template: Similarity,
+}
+
+impl<'a> StartPlan<'a> {
+    /// The plan for a fit to landmarks finite where `scan_landmarks` are.
+    pub(crate) fn new(
+        template: &'a Template,
+        prior: &'a ShapePrior,
+        scan_landmarks: &[Point3<f64>],
+        landmark_weight: f64,
+    ) -> Result<StartPlan<'a>, RegisterError> {
+        check_topology(prior, template)?;
+        // The prior may live in another frame and unit than the template (a
+        // model built from registered scans in mm): same topology, so all
+        // vertices give the similarity between them.
+        let prior_to_template = prior_frame(prior, &template.mesh.positions)?;
+        let defaults = PriorFitOptions::default();
+        let options = PriorFitOptions {
+            landmark_weight: defaults.landmark_weight.map(|w| w * landmark_weight),
+            ..defaults
+        };
+        Ok(StartPlan {
+            basis: PriorFitBasis::new(
+                prior,
+                &template.mesh.triangles,
+                &template.landmarks,
+                scan_landmarks,
+                &options,
+            ),
+            prior_to_template,
+        })
+    }
+
+    /// The prior's instance fitted to `scan` and `scan_landmarks` (the ones
+    /// the plan was made for) from the alignment.
+    pub(crate) fn fit(&self, aligned: &Aligned, scan: &SurfaceIndex, scan_landmarks: &[Point3<f64>]) -> StartShape {
+        let target = FitTarget {
+            scan,
+            landmarks: scan_landmarks,
+            edge: aligned.edge,
+        };
+        let fit = self
+            .basis
+            .fit(&target, &aligned.transform.then_after(&self.prior_to_template));
+        StartShape {
+            positions: fit.positions,
+            landmark_trust: fit.landmark_trust,
+        }
+    }
 }
 
 /// A prior must have the template's vertex count (and so its topology).
