@@ -121,7 +121,8 @@ pub struct Timings {
     pub detection: f64,
     pub alignment: f64,
     pub cleaning: f64,
-    /// Fitting the shape prior (0 without one).
+    /// Fitting the shape prior (0 without one); with two or more threads
+    /// its scan-independent basis is built during the cleaning, not here.
     pub prior: f64,
     pub setup: f64,
     pub correspondences: f64,
@@ -331,7 +332,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
                     .flatten()
             })
         });
-        let plan = concurrent.then(|| scope.spawn(plan_start));
+        let plan = (concurrent && prior.is_some()).then(|| scope.spawn(plan_start));
         let t = Instant::now();
         let prepared = clean::prepare_scan(scan, &aligned, &options)?;
         timings.cleaning = t.elapsed().as_secs_f64();
