@@ -76,11 +76,12 @@ pub struct DetectionOptions {
     pub ambiguous_ratio: f64,
     /// A landmark farther than this from the scan (fraction of the IOD) is not shown.
     pub shown_distance_iod: f64,
-    /// What the detected landmarks weigh in the registration that follows,
+    /// What the detected landmarks weigh in the non-rigid fit that follows,
     /// relative to annotated ones. They are the fitted face's own reading
     /// of the scan, no information the surface does not hold, and their
-    /// millimetres of bias pull the fits sideways (facebench dev without
-    /// landmarks: 1.325 mm at 1, 1.269 at 0.1, 1.270 at 0.03).
+    /// millimetres of bias pull the fit sideways (facebench dev without
+    /// landmarks, when a second prior fit read them too: 1.325 mm at 1,
+    /// 1.269 at 0.1, 1.270 at 0.03).
     pub landmark_weight: f64,
     /// A face coverage ([`Detection::face_coverage`]) below this makes the
     /// detection `uncertain` (facebench's any-pose scans from behind the
@@ -144,6 +145,10 @@ pub struct Detection {
     /// The same, the hidden ones included: the fitted face's guess of them.
     #[serde(skip)]
     pub fitted_landmarks: Vec<Point3<f64>>,
+    /// The fitted face in the template's topology, the scan's frame and
+    /// units: the prior's instance, or the posed template without a prior.
+    #[serde(skip)]
+    pub face: Vec<Point3<f64>>,
     /// Per landmark in [0, 1]: the pose's score times the face coverage,
     /// lowered by the landmark's distance from the scan (0 where it is NaN).
     pub confidence: Vec<f64>,
@@ -714,6 +719,7 @@ pub fn detect_landmarks(
     Ok(Detection {
         landmarks,
         fitted_landmarks: fitted,
+        face,
         confidence,
         pose,
         scale_guess,

@@ -194,7 +194,8 @@ pub enum ScanLandmarks<'a> {
     /// units (NaN for missing ones; at least 3 present, not collinear).
     Given(&'a [Point3<f64>]),
     /// Found in the scan (any frame, orientation and unit) by
-    /// [`detect::detect_landmarks`] with these options.
+    /// [`detect::detect_landmarks`] with these options. With a prior, the
+    /// detection's fitted face ([`Detection::face`]) is the start shape.
     Detected(&'a DetectionOptions),
 }
 
@@ -312,6 +313,12 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
     let aligned = align::align(template, scan_landmarks)?;
     timings.alignment = t.elapsed().as_secs_f64();
 
+    // A detection with a prior has fitted it already, to the whole scan from
+    // its pose: that face is the start. Fitting the prior again, to the
+    // landmarks read off that face and the cleaned scan, took 0.25 s and
+    // measured worse (facebench without landmarks: dev 1.182 against 1.140
+    // mm, its seeds + 7000 1.234 against 1.180; docs/tuning.md).
+    let detected_face = detection.as_ref().filter(|d| d.prior_fitted).map(|d| &d.face);
     // Two preparations depend on the template (and which landmarks the scan
     // has) alone: the sparse system's analysis and the prior fit's basis
     // (together about 0.1-0.15 s). Each runs on a thread of its own while
@@ -320,6 +327,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
     let concurrent = crate::parallel::thread_count() > 1;
     let plan_start = || {
         prior
+            .filter(|_| detected_face.is_none())
             .map(|p| start::StartPlan::new(template, p, scan_landmarks, landmark_weight))
             .transpose()
     };
@@ -332,7 +340,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
                     .flatten()
             })
         });
-        let plan = (concurrent && prior.is_some()).then(|| scope.spawn(plan_start));
+        let plan = (concurrent && prior.is_some() && detected_face.is_none()).then(|| scope.spawn(plan_start));
         let t = Instant::now();
         let prepared = clean::prepare_scan(scan, &aligned, &options)?;
         timings.cleaning = t.elapsed().as_secs_f64();
@@ -343,9 +351,13 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
             Some(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))?,
             None => plan_start()?,
         };
-        let start = match &plan {
-            Some(plan) => plan.fit(&aligned, &prepared.surface, scan_landmarks),
-            None => start::start_shape(
+        let start = match (detected_face, &plan) {
+            (Some(face), _) => start::StartShape {
+                positions: face.clone(),
+                landmark_trust: 1.0,
+            },
+            (None, Some(plan)) => plan.fit(&aligned, &prepared.surface, scan_landmarks),
+            (None, None) => start::start_shape(
                 template,
                 None,
                 &aligned,
