@@ -121,8 +121,10 @@ pub struct Timings {
     pub detection: f64,
     pub alignment: f64,
     pub cleaning: f64,
-    /// Fitting the shape prior (0 without one); with two or more threads
-    /// its scan-independent basis is built during the cleaning, not here.
+    /// Fitting the shape prior (0 without one, and about 0 after a
+    /// detection, whose fit is the start: see `detection`); with two or
+    /// more threads its scan-independent basis is built during the
+    /// cleaning, not here.
     pub prior: f64,
     pub setup: f64,
     pub correspondences: f64,
