@@ -431,15 +431,8 @@ pub(crate) struct PriorFitBasis<'a> {
     detail: DetailBasis,
     coarse: Level,
     fine: Level,
-    centroid: Point3<f64>,
     iod_template: f64,
-    /// Identity and expression mode counts; the size unknown's column, the
-    /// first detail column and the number of unknowns.
-    kid: usize,
-    kex: usize,
-    size_col: usize,
-    det0: usize,
-    k: usize,
+    columns: Columns,
 }
 
 impl<'a> PriorFitBasis<'a> {
@@ -498,8 +491,8 @@ impl<'a> PriorFitBasis<'a> {
             .map(|(l, (&v, _))| (l, v as usize))
             .collect();
         let columns = Columns {
-            prior,
-            detail: &detail,
+            kid,
+            kex,
             with_size,
             size_col,
             det0,
@@ -510,8 +503,8 @@ impl<'a> PriorFitBasis<'a> {
         // Early iterations, far from the answer, on a sparser sample.
         let (coarse, fine) = crate::parallel::install(|| {
             rayon::join(
-                || Level::new(&columns, options.stride * 3, &lm_vertices),
-                || Level::new(&columns, options.stride, &lm_vertices),
+                || Level::new(prior, &detail, &columns, options.stride * 3, &lm_vertices),
+                || Level::new(prior, &detail, &columns, options.stride, &lm_vertices),
             )
         });
         PriorFitBasis {
@@ -522,27 +515,30 @@ impl<'a> PriorFitBasis<'a> {
             detail,
             coarse,
             fine,
-            centroid,
             iod_template,
-            kid,
-            kex,
-            size_col,
-            det0,
-            k,
+            columns,
         }
     }
 
     /// The instance of the unknowns `x` in the prior's frame.
     fn instance(&self, x: &DVector<f64>) -> Vec<Point3<f64>> {
-        let (kid, kex) = (self.kid, self.kex);
+        let Columns {
+            kid,
+            kex,
+            with_size,
+            size_col,
+            det0,
+            centroid,
+            ..
+        } = self.columns;
         let mut inst = self.prior.instance(&x.as_slice()[..kid], &x.as_slice()[kid..kid + kex]);
-        if self.options.size_sigma > 0.0 {
-            let d = x[self.size_col];
+        if with_size {
+            let d = x[size_col];
             for (p, m) in inst.iter_mut().zip(&self.prior.mean) {
-                *p += (m - self.centroid) * d;
+                *p += (m - centroid) * d;
             }
         }
-        self.detail.add_to(&x.as_slice()[self.det0..], &mut inst);
+        self.detail.add_to(&x.as_slice()[det0..], &mut inst);
         inst
     }
 
@@ -556,14 +552,18 @@ impl<'a> PriorFitBasis<'a> {
             ref coarse,
             ref fine,
             iod_template,
-            kid,
-            kex,
-            det0,
-            k,
+            columns:
+                Columns {
+                    kid,
+                    kex,
+                    with_size,
+                    size_col,
+                    det0,
+                    k,
+                    ..
+                },
             ..
         } = *self;
-        let with_size = options.size_sigma > 0.0;
-        let size_col = self.size_col;
         debug_assert!(
             self.landmarks
                 .iter()
@@ -839,10 +839,14 @@ struct Level {
     lm_gram: faer::Mat<f64>,
 }
 
-/// What each column of B is: the modes, the size change and the detail basis.
-struct Columns<'a> {
-    prior: &'a ShapePrior,
-    detail: &'a DetailBasis,
+/// Where each unknown of a prior fit sits among the columns of B: the
+/// identity modes (`kid`), the expressions (`kex`), the size change δ about
+/// `centroid` (column `size_col`, when fitted) and the detail coefficients
+/// from `det0`; `k` unknowns in all.
+#[derive(Clone, Copy)]
+struct Columns {
+    kid: usize,
+    kex: usize,
     with_size: bool,
     size_col: usize,
     det0: usize,
@@ -852,15 +856,14 @@ struct Columns<'a> {
 
 impl Level {
     /// Every `stride`-th vertex and the landmark vertices, with B at them.
-    fn new(columns: &Columns, stride: usize, lm_vertices: &[usize]) -> Level {
+    fn new(prior: &ShapePrior, detail: &DetailBasis, columns: &Columns, stride: usize, lm_vertices: &[usize]) -> Level {
         let Columns {
-            prior,
-            detail,
             with_size,
             size_col,
             det0,
             k,
             centroid,
+            ..
         } = *columns;
         let n = prior.mean.len();
         let mut sample: Vec<usize> = (0..n).step_by(stride.max(1)).collect();

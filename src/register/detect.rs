@@ -79,9 +79,11 @@ pub struct DetectionOptions {
     /// What the detected landmarks weigh in the non-rigid fit that follows,
     /// relative to annotated ones. They are the fitted face's own reading
     /// of the scan, no information the surface does not hold, and their
-    /// millimetres of bias pull the fit sideways (facebench dev without
-    /// landmarks, when a second prior fit read them too: 1.325 mm at 1,
-    /// 1.269 at 0.1, 1.270 at 0.03).
+    /// millimetres of bias pulled the fits sideways while a second prior
+    /// fit read them too (facebench dev without landmarks: 1.325 mm at 1,
+    /// 1.269 at 0.1, 1.270 at 0.03). Since the registration starts from
+    /// the detection's face, the weight barely matters (1.140 mm at 0.3,
+    /// 0.1 and 0.03).
     pub landmark_weight: f64,
     /// A face coverage ([`Detection::face_coverage`]) below this makes the
     /// detection `uncertain` (facebench's any-pose scans from behind the

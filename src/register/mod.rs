@@ -327,9 +327,10 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
     // the scan is cleaned, the analysis also during the prior fit. Not when
     // the library was limited to one thread: the stages then make them.
     let concurrent = crate::parallel::thread_count() > 1;
+    // The prior to fit here: none after a detection that fitted it.
+    let prior_to_fit = prior.filter(|_| detected_face.is_none());
     let plan_start = || {
-        prior
-            .filter(|_| detected_face.is_none())
+        prior_to_fit
             .map(|p| start::StartPlan::new(template, p, scan_landmarks, landmark_weight))
             .transpose()
     };
@@ -342,7 +343,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
                     .flatten()
             })
         });
-        let plan = (concurrent && prior.is_some() && detected_face.is_none()).then(|| scope.spawn(plan_start));
+        let plan = (concurrent && prior_to_fit.is_some()).then(|| scope.spawn(plan_start));
         let t = Instant::now();
         let prepared = clean::prepare_scan(scan, &aligned, &options)?;
         timings.cleaning = t.elapsed().as_secs_f64();
