@@ -86,8 +86,10 @@ pub struct DetectionOptions {
     /// 0.1 and 0.03).
     pub landmark_weight: f64,
     /// A face coverage ([`Detection::face_coverage`]) below this makes the
-    /// detection `uncertain` (facebench's any-pose scans from behind the
-    /// head: 0.00-0.24; every scan that shows the face: 0.29 or more).
+    /// detection `uncertain`. facebench's any-pose suite and its seeds +
+    /// 7000: the scans from behind the head that register 3-28 mm off
+    /// cover 0.00-0.24; every other scan covers 0.29 or more, and the
+    /// lowest of those register 1.5-3.5 mm off.
     pub uncertain_coverage: f64,
     /// The prior fit after the search reads the scan resampled to this many
     /// mean template edges, as the registration does
@@ -126,7 +128,7 @@ impl Default for DetectionOptions {
             ambiguous_ratio: 0.97,
             shown_distance_iod: 0.08,
             landmark_weight: 0.1,
-            uncertain_coverage: 0.2,
+            uncertain_coverage: 0.25,
             scan_resolution: Some(0.6),
             prior_fit: PriorFitOptions {
                 iterations: 120,
