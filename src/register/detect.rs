@@ -55,6 +55,12 @@ pub struct DetectionOptions {
     /// on `refine_points` scan points.
     pub refine_candidates: usize,
     pub refine_points: usize,
+    /// ICP iterations of each refinement. The prior fit that follows moves
+    /// the pose too, and 12 measure about as 20 did in 0.05-0.07 s less
+    /// (facebench without landmarks: dev 1.138 against 1.140 mm, any pose
+    /// 4.02 against 3.99, their seeds + 7000 1.186 against 1.180 and 2.49
+    /// against 2.54; detected landmarks on any pose 3.61 against 3.45 mm,
+    /// on its seeds + 7000 2.46 against 2.58).
     pub refine_iterations: usize,
     /// Distance at which a scan point stops counting as on the template,
     /// as a fraction of the template's inter-ocular distance.
@@ -119,7 +125,7 @@ impl Default for DetectionOptions {
             search_iterations: 8,
             refine_candidates: 8,
             refine_points: 2000,
-            refine_iterations: 20,
+            refine_iterations: 12,
             tolerance_iod: 0.08,
             min_score: 0.2,
             size_sd: 0.2,
