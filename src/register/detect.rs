@@ -92,10 +92,10 @@ pub struct DetectionOptions {
     /// 0.1 and 0.03).
     pub landmark_weight: f64,
     /// A face coverage ([`Detection::face_coverage`]) below this makes the
-    /// detection `uncertain`. facebench's any-pose suite and its seeds +
-    /// 7000: the scans from behind the head that register 3-28 mm off
-    /// cover 0.00-0.24; every other scan covers 0.29 or more, and the
-    /// lowest of those register 1.5-3.5 mm off.
+    /// detection `uncertain`. On facebench's any-pose suite and its seeds +
+    /// 7000, six scans from behind the head register 3-28 mm off. Five of
+    /// them cover 0.01-0.22 and one 0.28. Every other scan covers 0.29 or
+    /// more, and the lowest of those register 1.5-3.5 mm off.
     pub uncertain_coverage: f64,
     /// The prior fit after the search reads the scan resampled to this many
     /// mean template edges, as the registration does
