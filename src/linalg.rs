@@ -1,10 +1,11 @@
 //! Sparse symmetric positive-definite solves: one symbolic analysis (AMD
 //! ordering, supernodal structure) per sparsity pattern, then as many
 //! numeric refactorisations and multi-right-hand-side solves as the
-//! registration's iterations need. faer does the work, always sequentially
-//! (its parallel sparse kernels were slower on systems of this size here,
-//! and the library never touches faer's process-wide settings); matrices
-//! stay in sprs.
+//! registration's iterations need. faer does the work (the library never
+//! touches faer's process-wide settings); the numeric factorisation's
+//! supernodal blocks run on the library's pool, the triangular solves
+//! sequentially, a multi-column solve split over two threads by columns.
+//! Matrices stay in sprs.
 
 use dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
@@ -144,10 +145,26 @@ impl SpdSolver {
     }
 
     /// Solves `A X = B` in place for `k` right-hand sides stored column after
-    /// column in `rhs` (length `n k`).
+    /// column in `rhs` (length `n k`). With more than one thread the columns
+    /// are split between two (each column's solve is independent, and the
+    /// supernodal solve itself runs sequentially).
     pub fn solve_in_place(&self, rhs: &mut [f64], k: usize) {
         assert!(self.factorised, "solve after a failed factorisation");
         assert_eq!(rhs.len(), self.n * k, "n × k right-hand sides");
+        if k > 1 && crate::parallel::thread_count() > 1 {
+            let (left, right) = rhs.split_at_mut(self.n * k.div_ceil(2));
+            crate::parallel::install(|| {
+                rayon::join(
+                    || self.solve_columns(left, k.div_ceil(2)),
+                    || self.solve_columns(right, k / 2),
+                )
+            });
+        } else {
+            self.solve_columns(rhs, k);
+        }
+    }
+
+    fn solve_columns(&self, rhs: &mut [f64], k: usize) {
         let llt = LltRef::new(&self.symbolic, &self.factor);
         let req = self.symbolic.solve_in_place_scratch::<f64>(k, Par::Seq);
         let mut buf = MemBuffer::new(req);
@@ -239,6 +256,28 @@ mod tests {
                     "({i}, {j})"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn a_multi_column_solve_equals_one_column_at_a_time() {
+        let m = crate::mesh::test_meshes::grid(10, |_, _| 0.0);
+        let l = crate::mesh::laplacian::laplacian(&m, crate::mesh::laplacian::LaplacianKind::Uniform).unwrap();
+        let n = m.vertex_count();
+        let a = &(&l.transpose_view().to_csr() * &l) + &CsMat::<f64>::eye(n);
+        let solver = SpdSolver::new(&a).unwrap();
+        let b: Vec<f64> = (0..3 * n).map(|i| (i as f64 * 0.53).cos()).collect();
+        let mut together = b.clone();
+        solver.solve_in_place(&mut together, 3);
+        for c in 0..3 {
+            let mut alone = b[c * n..(c + 1) * n].to_vec();
+            solver.solve_columns(&mut alone, 1);
+            let err = alone
+                .iter()
+                .zip(&together[c * n..(c + 1) * n])
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-12, "column {c}: {err}");
         }
     }
 
