@@ -259,10 +259,18 @@ pub struct PriorFitOptions {
     pub iterations: usize,
     /// Use every `stride`-th vertex (plus the landmark vertices) in the solve.
     pub stride: usize,
-    /// Expected residual per coordinate, as a fraction of the template's IOD:
-    /// the balance between data and prior (about 2 mm; the sample's
-    /// residuals are correlated, so it is larger than the scan noise).
-    pub noise_iod: f64,
+    /// Expected residual per coordinate, as a fraction of the template's
+    /// IOD, at the first iteration and `noise_iod[1]` at the last
+    /// (geometric in between): the balance between data and prior. A
+    /// strong prior first holds the face together while the pose and the
+    /// closest points settle; a weak one at the end lets the modes and the
+    /// detail take the person's shape (0.04 and 0.015 of a 65 mm IOD: 2.6
+    /// and 1.0 mm). facebench with landmarks, mean visible error on dev /
+    /// its seeds + 7000 / any pose: 0.902 / 0.941 / 1.221 mm at a fixed
+    /// 0.03, 0.858 / 0.899 / 1.188 at 0.02, 0.830 / 0.861 / 1.183 at 0.04
+    /// to 0.015, 0.843 / 0.881 at 0.04 to 0.01, 0.826 / 0.854 at 0.05 to
+    /// 0.015.
+    pub noise_iod: [f64; 2],
     /// Prior standard deviation of the expression weights.
     pub expression_sigma: f64,
     /// A landmark counts as this many vertices at the first iteration and
@@ -323,7 +331,7 @@ impl Default for PriorFitOptions {
         PriorFitOptions {
             iterations: 60,
             stride: 4,
-            noise_iod: 0.03,
+            noise_iod: [0.04, 0.015],
             expression_sigma: 0.5,
             landmark_weight: [10.0, 1.0],
             distance_limit: [10.0, 3.0],
@@ -353,7 +361,8 @@ impl PriorFitOptions {
         crate::checks::positive(
             "",
             &[
-                ("noise_iod", self.noise_iod),
+                ("noise_iod[0]", self.noise_iod[0]),
+                ("noise_iod[1]", self.noise_iod[1]),
                 ("expression_sigma", self.expression_sigma),
                 ("landmark_weight[0]", self.landmark_weight[0]),
                 ("landmark_weight[1]", self.landmark_weight[1]),
@@ -573,7 +582,6 @@ impl<'a> PriorFitBasis<'a> {
         let lm_pairs: Vec<(usize, Point3<f64>)> =
             self.landmarks.iter().map(|&(l, v)| (v, target.landmarks[l])).collect();
         let coarse_iterations = options.coarse_iterations.min(options.iterations);
-        let sigma = options.noise_iod * iod_template;
         let mut x = DVector::<f64>::zeros(k);
         let mut t = *initial;
         let mut mesh = TriMesh::new(prior.mean.clone(), triangles.to_vec());
@@ -598,6 +606,7 @@ impl<'a> PriorFitBasis<'a> {
                 1.0
             };
             let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
+            let sigma = options.noise_iod[0] * (options.noise_iod[1] / options.noise_iod[0]).powf(s) * iod_template;
             let lm_weight_scheduled =
                 options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
             // The instance's displacement at the sample (B x); its normals from
@@ -1185,10 +1194,10 @@ mod tests {
         );
         bad(
             PriorFitOptions {
-                noise_iod: f64::NAN,
+                noise_iod: [0.04, f64::NAN],
                 ..Default::default()
             },
-            "noise_iod",
+            "noise_iod[1]",
         );
         bad(
             PriorFitOptions {

@@ -109,7 +109,16 @@ pub struct DetectionOptions {
     /// iterations: any pose 4.22 / 3.88 mm, its held-out seeds without the
     /// crop that shows 33 face vertices 1.90 / 1.51; upright scans lose a
     /// little: dev 1.202 / 1.226, held-out 1.513 / 1.574). It costs about
-    /// 0.12 s.
+    /// 0.12 s. Its prior ends a little stronger than the registration's
+    /// (`noise_iod` 0.04 to 0.02 against 0.015), a compromise between the
+    /// simulator and real scans. Without landmarks only the surface moves
+    /// the face: on facebench a weaker prior at the end fits it closer,
+    /// while on real scans it lets the brows slide under the eyebrows' hair.
+    /// Mean visible error without landmarks on facebench dev / any pose,
+    /// and feature-point error (% of the pupils' IOD) of James's inner 51
+    /// and the FLAME scan, at a fixed 0.03: 1.137 / 4.020 mm, 5.79 / 5.43 %;
+    /// 0.04 to 0.03: 1.146 / 3.986, 5.79 / 5.44; 0.04 to 0.02: 1.022 /
+    /// 3.753, 6.11 / 5.94; 0.04 to 0.01: 0.919 / 3.559, 6.66 / 6.37.
     pub prior_fit: PriorFitOptions,
 }
 
@@ -139,6 +148,7 @@ impl Default for DetectionOptions {
             prior_fit: PriorFitOptions {
                 iterations: 120,
                 coarse_iterations: 104,
+                noise_iod: [0.04, 0.02],
                 ..PriorFitOptions::default()
             },
         }
