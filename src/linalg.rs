@@ -152,11 +152,12 @@ impl SpdSolver {
         assert!(self.factorised, "solve after a failed factorisation");
         assert_eq!(rhs.len(), self.n * k, "n × k right-hand sides");
         if k > 1 && crate::parallel::thread_count() > 1 {
-            let (left, right) = rhs.split_at_mut(self.n * k.div_ceil(2));
+            let first = k.div_ceil(2);
+            let (left, right) = rhs.split_at_mut(self.n * first);
             crate::parallel::install(|| {
                 rayon::join(
-                    || self.solve_columns(left, k.div_ceil(2)),
-                    || self.solve_columns(right, k / 2),
+                    || self.solve_columns(left, first),
+                    || self.solve_columns(right, k - first),
                 )
             });
         } else {

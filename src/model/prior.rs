@@ -606,9 +606,8 @@ impl<'a> PriorFitBasis<'a> {
                 1.0
             };
             let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
-            let sigma = options.noise_iod[0] * (options.noise_iod[1] / options.noise_iod[0]).powf(s) * iod_template;
-            let lm_weight_scheduled =
-                options.landmark_weight[0] * (options.landmark_weight[1] / options.landmark_weight[0]).powf(s);
+            let sigma = geometric(options.noise_iod, s) * iod_template;
+            let lm_weight_scheduled = geometric(options.landmark_weight, s);
             // The instance's displacement at the sample (B x); its normals from
             // the whole instance every few iterations only (they turn slowly,
             // and only the 60° compatibility rule reads them), in between turned
@@ -771,6 +770,11 @@ impl<'a> PriorFitBasis<'a> {
             landmark_trust,
         }
     }
+}
+
+/// The value a fraction `s` of the way from `first` to `last` on a log scale.
+fn geometric([first, last]: [f64; 2], s: f64) -> f64 {
+    first * (last / first).powf(s)
 }
 
 /// One Gauss-Newton step of the rigid part of `t` (prior frame to scan):
