@@ -199,3 +199,28 @@ fn a_scan_without_the_face_is_uncertain() {
     }
     assert!(coverage[0] > 0.6 && coverage[1] < 0.1, "face coverage {coverage:?}");
 }
+
+/// The expression weights follow their own prior schedule when one is
+/// given: held at neutral by a strong one, a surprised face's open mouth
+/// and raised brows are not fitted, and the detected face is farther from
+/// the truth than with the default schedule.
+#[test]
+fn the_expression_follows_its_own_prior_schedule() {
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let s = scan(31, [10.0, -20.0, 5.0], Unit::Millimetres, Expression::Surprise);
+    let face_error = |options: &DetectionOptions| {
+        let d = detect_landmarks(&template, Some(&prior), &s.scan, options).unwrap();
+        let e: Vec<f64> = (0..s.truth.len())
+            .filter(|&i| s.visible[i])
+            .map(|i| (d.face[i] - s.truth[i]).norm())
+            .collect();
+        e.iter().sum::<f64>() / e.len() as f64
+    };
+    let default = DetectionOptions::default();
+    let mut neutral = default.clone();
+    neutral.prior_fit.expression_noise_iod = Some([1.0, 1.0]);
+    let (free, held) = (face_error(&default), face_error(&neutral));
+    println!("detected face: {free:.3} mm with the default schedule, {held:.3} mm with the expression held");
+    assert!(free < 0.8 * held, "{free:.3} against {held:.3} mm");
+}

@@ -271,6 +271,12 @@ pub struct PriorFitOptions {
     /// to 0.015, 0.843 / 0.881 at 0.04 to 0.01, 0.826 / 0.854 at 0.05 to
     /// 0.015.
     pub noise_iod: [f64; 2],
+    /// The same schedule for the expression weights alone (`None`: they
+    /// follow `noise_iod`). A fit without landmarks reads the expression
+    /// off the surface only, and there a weak end lets the blendshapes
+    /// take the person's own shape: a neutral real face fitted with its
+    /// brows raised and its eyes narrowed ([`crate::register::DetectionOptions::prior_fit`]).
+    pub expression_noise_iod: Option<[f64; 2]>,
     /// Prior standard deviation of the expression weights.
     pub expression_sigma: f64,
     /// A landmark counts as this many vertices at the first iteration and
@@ -332,6 +338,7 @@ impl Default for PriorFitOptions {
             iterations: 60,
             stride: 4,
             noise_iod: [0.04, 0.015],
+            expression_noise_iod: None,
             expression_sigma: 0.5,
             landmark_weight: [10.0, 1.0],
             distance_limit: [10.0, 3.0],
@@ -363,6 +370,14 @@ impl PriorFitOptions {
             &[
                 ("noise_iod[0]", self.noise_iod[0]),
                 ("noise_iod[1]", self.noise_iod[1]),
+                (
+                    "expression_noise_iod[0]",
+                    self.expression_noise_iod.map_or(1.0, |n| n[0]),
+                ),
+                (
+                    "expression_noise_iod[1]",
+                    self.expression_noise_iod.map_or(1.0, |n| n[1]),
+                ),
                 ("expression_sigma", self.expression_sigma),
                 ("landmark_weight[0]", self.landmark_weight[0]),
                 ("landmark_weight[1]", self.landmark_weight[1]),
@@ -607,6 +622,9 @@ impl<'a> PriorFitBasis<'a> {
             };
             let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
             let sigma = geometric(options.noise_iod, s) * iod_template;
+            let expression_noise = options
+                .expression_noise_iod
+                .map_or(sigma, |n| geometric(n, s) * iod_template);
             let lm_weight_scheduled = geometric(options.landmark_weight, s);
             // The instance's displacement at the sample (B x); its normals from
             // the whole instance every few iterations only (they turn slowly,
@@ -714,7 +732,12 @@ impl<'a> PriorFitBasis<'a> {
                 } else {
                     self.detail.sd
                 };
-                normal[(j, j)] += sigma * sigma / (prior_sd * prior_sd);
+                let noise = if (kid..kid + kex).contains(&j) {
+                    expression_noise
+                } else {
+                    sigma
+                };
+                normal[(j, j)] += noise * noise / (prior_sd * prior_sd);
             }
             let blendshapes = prior.expression_kind == ExpressionKind::Blendshapes;
             let bounded: Vec<bool> = (0..k).map(|j| blendshapes && j >= kid && j < kid + kex).collect();
@@ -1202,6 +1225,13 @@ mod tests {
                 ..Default::default()
             },
             "noise_iod[1]",
+        );
+        bad(
+            PriorFitOptions {
+                expression_noise_iod: Some([0.0, 0.03]),
+                ..Default::default()
+            },
+            "expression_noise_iod[0]",
         );
         bad(
             PriorFitOptions {

@@ -94,8 +94,9 @@ pub struct DetectionOptions {
     /// A face coverage ([`Detection::face_coverage`]) below this makes the
     /// detection `uncertain`. On facebench's any-pose suite and its seeds +
     /// 7000, six scans from behind the head register 3-28 mm off. Five of
-    /// them cover 0.01-0.22 and one 0.28. Every other scan covers 0.29 or
-    /// more, and the lowest of those register 1.5-3.5 mm off.
+    /// them cover 0.005-0.25 (p10, 28 mm off, at 0.2504) and one (p04, 5 mm)
+    /// 0.35. Every other scan covers 0.29 or more (p06, 1.1 mm off, at
+    /// 0.294), the real scans 0.91-0.94.
     pub uncertain_coverage: f64,
     /// The prior fit after the search reads the scan resampled to this many
     /// mean template edges, as the registration does
@@ -109,16 +110,20 @@ pub struct DetectionOptions {
     /// iterations: any pose 4.22 / 3.88 mm, its held-out seeds without the
     /// crop that shows 33 face vertices 1.90 / 1.51; upright scans lose a
     /// little: dev 1.202 / 1.226, held-out 1.513 / 1.574). It costs about
-    /// 0.12 s. Its prior ends a little stronger than the registration's
-    /// (`noise_iod` 0.04 to 0.02 against 0.015), a compromise between the
-    /// simulator and real scans. Without landmarks only the surface moves
-    /// the face: on facebench a weaker prior at the end fits it closer,
-    /// while on real scans it lets the brows slide under the eyebrows' hair.
-    /// Mean visible error without landmarks on facebench dev / any pose,
-    /// and feature-point error (% of the pupils' IOD) of James's inner 51
-    /// and the FLAME scan, at a fixed 0.03: 1.137 / 4.020 mm, 5.79 / 5.43 %;
-    /// 0.04 to 0.03: 1.146 / 3.986, 5.79 / 5.44; 0.04 to 0.02: 1.022 /
-    /// 3.753, 6.11 / 5.94; 0.04 to 0.01: 0.919 / 3.559, 6.66 / 6.37.
+    /// 0.12 s. Its prior ends weak for the shape (`noise_iod` 0.04 to
+    /// 0.01: the identity and the detail fit closest) and stronger for the
+    /// expression (`expression_noise_iod` 0.04 to 0.025). With the
+    /// expression as weak, a neutral real face is fitted with its brows
+    /// raised and its eyes narrowed: the blendshapes take the person's own
+    /// shape, which facebench's faces, drawn from the same model, never ask
+    /// of them. Mean visible error without landmarks on facebench dev /
+    /// any pose / their seeds + 7000, and feature-point error (% of the
+    /// pupils' IOD) of James's inner 51 and the FLAME scan, with one
+    /// schedule 0.04 to 0.02: 1.022 / 3.753 / 1.034 / 2.355 mm, 6.11 /
+    /// 5.94 %; one 0.04 to 0.01: 0.919 / 3.559 / 0.909 / 2.258, 6.66 /
+    /// 6.37; 0.04 to 0.01 with the expression's to 0.025: 0.972 / 3.723 /
+    /// 0.965 / 2.262, 6.15 / 5.82; to 0.03: 0.997 / 3.969 (a scan from
+    /// behind slid off) / 0.993 / 2.247, 6.07 / 5.66.
     pub prior_fit: PriorFitOptions,
 }
 
@@ -143,12 +148,13 @@ impl Default for DetectionOptions {
             ambiguous_ratio: 0.97,
             shown_distance_iod: 0.08,
             landmark_weight: 0.1,
-            uncertain_coverage: 0.25,
+            uncertain_coverage: 0.27,
             scan_resolution: Some(0.6),
             prior_fit: PriorFitOptions {
                 iterations: 120,
                 coarse_iterations: 104,
-                noise_iod: [0.04, 0.02],
+                noise_iod: [0.04, 0.01],
+                expression_noise_iod: Some([0.04, 0.025]),
                 ..PriorFitOptions::default()
             },
         }
