@@ -285,8 +285,21 @@ pub struct PriorFitOptions {
     pub landmark_weight: [f64; 2],
     /// Distance limit, in mean template edges, at the first and the last iteration.
     pub distance_limit: [f64; 2],
-    /// Scale of the Geman-McClure weights of the closest points, in mean template edges.
-    pub robust_scale: f64,
+    /// Scale of the Geman-McClure weights of the closest points, in mean
+    /// template edges, at the first iteration and `robust_scale[1]` at the
+    /// last (geometric in between). Wide while the face is far from the
+    /// scan; tighter at the end, when the skin lies within a fraction of an
+    /// edge and hair millimetres off it would otherwise keep pulling.
+    /// facebench with landmarks, mean visible error on dev / its seeds +
+    /// 7000 / any pose: 0.830 / 0.861 / 1.183 mm at a fixed 1; 0.813 /
+    /// 0.855 / 1.185 at 1 to 0.8 (the hair cases d05 1.010 -> 0.779, d12
+    /// 0.807 -> 0.696); 0.813 on dev at 0.7; 0.816 / 0.845 / 1.190 at 0.6.
+    /// A tighter end also lets go of the real scans' coarser parts: James
+    /// (6,393 vertices) at 1 / 0.8 / 0.6 has feature-point errors of 4.71 /
+    /// 4.48 / 4.18 % of the pupils' IOD and 258 / 117 / 48 flipped
+    /// triangles, but point-to-surface errors of 0.86 / 0.99 / 1.29 %, the
+    /// rise under the nose, where the fit no longer follows his scan.
+    pub robust_scale: [f64; 2],
     /// Prior standard deviation of the relative size change δ (0: the
     /// landmark similarity's scale stays).
     pub size_sigma: f64,
@@ -342,7 +355,7 @@ impl Default for PriorFitOptions {
             expression_sigma: 0.5,
             landmark_weight: [10.0, 1.0],
             distance_limit: [10.0, 3.0],
-            robust_scale: 1.0,
+            robust_scale: [1.0, 0.8],
             size_sigma: 0.05,
             coarse_iterations: 52,
             detail_modes: 100,
@@ -383,7 +396,8 @@ impl PriorFitOptions {
                 ("landmark_weight[1]", self.landmark_weight[1]),
                 ("distance_limit[0]", self.distance_limit[0]),
                 ("distance_limit[1]", self.distance_limit[1]),
-                ("robust_scale", self.robust_scale),
+                ("robust_scale[0]", self.robust_scale[0]),
+                ("robust_scale[1]", self.robust_scale[1]),
                 ("detail_width_iod", self.detail_width_iod),
             ],
         )?;
@@ -626,6 +640,7 @@ impl<'a> PriorFitBasis<'a> {
                 .expression_noise_iod
                 .map_or(sigma, |n| geometric(n, s) * iod_template);
             let lm_weight_scheduled = geometric(options.landmark_weight, s);
+            let robust_scale = geometric(options.robust_scale, s) * edge;
             // The instance's displacement at the sample (B x); its normals from
             // the whole instance every few iterations only (they turn slowly,
             // and only the 60° compatibility rule reads them), in between turned
@@ -661,9 +676,7 @@ impl<'a> PriorFitBasis<'a> {
             let mut r = rules.clone();
             r.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
             // Occluders and hair sit millimetres off the skin: robust weights keep them from dragging the fit.
-            r.robust = Some(crate::spatial::correspondence::RobustWeight::GemanMcClure {
-                scale: options.robust_scale * edge,
-            });
+            r.robust = Some(crate::spatial::correspondence::RobustWeight::GemanMcClure { scale: robust_scale });
             let (corr, _) =
                 correspondence::find_hinted(&q, &qn, &Target::Surface(scan), &r, edge, None, previous.as_deref());
             // Each accepted closest point contributes its residual along the scan
@@ -1232,6 +1245,13 @@ mod tests {
                 ..Default::default()
             },
             "expression_noise_iod[0]",
+        );
+        bad(
+            PriorFitOptions {
+                robust_scale: [1.0, -0.5],
+                ..Default::default()
+            },
+            "robust_scale[1]",
         );
         bad(
             PriorFitOptions {

@@ -123,7 +123,12 @@ pub struct DetectionOptions {
     /// 5.94 %; one 0.04 to 0.01: 0.919 / 3.559 / 0.909 / 2.258, 6.66 /
     /// 6.37; 0.04 to 0.01 with the expression's to 0.025: 0.972 / 3.723 /
     /// 0.965 / 2.262, 6.15 / 5.82; to 0.03: 0.997 / 3.969 (a scan from
-    /// behind slid off) / 0.993 / 2.247, 6.07 / 5.66.
+    /// behind slid off) / 0.993 / 2.247, 6.07 / 5.66. The robust scale
+    /// stays wide to the end (`robust_scale` 1): a scan from behind gives
+    /// the fit few points, and the registration's tighter end dropped them
+    /// (any pose 3.723 -> 4.040 mm at 1 to 0.6, 4.032 at 1 to 0.8, though
+    /// dev gained, 0.972 -> 0.937 at 0.6, and so did the hair and the real
+    /// scans).
     pub prior_fit: PriorFitOptions,
 }
 
@@ -155,6 +160,7 @@ impl Default for DetectionOptions {
                 coarse_iterations: 104,
                 noise_iod: [0.04, 0.01],
                 expression_noise_iod: Some([0.04, 0.025]),
+                robust_scale: [1.0, 1.0],
                 ..PriorFitOptions::default()
             },
         }
