@@ -93,9 +93,9 @@ pub struct DetectionOptions {
     pub landmark_weight: f64,
     /// A face coverage ([`Detection::face_coverage`]) below this makes the
     /// detection `uncertain`. On facebench's any-pose suite and its seeds +
-    /// 7000, six scans from behind the head register 3-28 mm off. Five of
-    /// them cover 0.005-0.25 (p10, 28 mm off, at 0.2504) and one (p04, 5 mm)
-    /// 0.35. Every other scan covers 0.29 or more (p06, 1.1 mm off, at
+    /// 7000, six scans from behind the head register 2.6-28 mm off. Five
+    /// of them cover 0.005-0.25 (p10, 28 mm off, at 0.2504) and one (p04,
+    /// 5 mm) 0.35. Every other scan covers 0.29 or more (p06, 1.1 mm off, at
     /// 0.294), the real scans 0.91-0.94.
     pub uncertain_coverage: f64,
     /// The prior fit after the search reads the scan resampled to this many
