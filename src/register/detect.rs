@@ -98,6 +98,20 @@ pub struct DetectionOptions {
     /// 5 mm) 0.35. Every other scan covers 0.29 or more (p06, 1.1 mm off, at
     /// 0.294), the real scans 0.91-0.94.
     pub uncertain_coverage: f64,
+    /// The prior fit's robust scale narrows to `prior_fit.robust_scale[1]`
+    /// only when the template at the found pose covers at least this share
+    /// of the face (measured as [`Detection::face_coverage`]); below it
+    /// the scale stays at `robust_scale[0]`. The tight end keeps hair and
+    /// the like off a face the scan shows, but a scan from behind gives
+    /// the fit few face points, and it dropped them. facebench without
+    /// landmarks, dev / any pose / their seeds + 7000, with `robust_scale`
+    /// 1 to 0.6: 0.972 / 3.723 / 0.965 / 2.262 mm with the scale wide for
+    /// every scan; 0.937 / 4.040 / 0.948 / 2.242 tight for every scan (p11
+    /// 5.9 -> 9.0 mm, p14 4.4 -> 6.5); 0.937 / 3.731 / 0.948 / 2.254 at
+    /// 0.4 (the scans from behind cover 0.00-0.35 at their pose, p01
+    /// 0.59). James's inner 51 / FLAME, % of the pupils' IOD: 6.15 / 5.82
+    /// wide, 6.07 / 5.63 at 0.4.
+    pub tight_robust_coverage: f64,
     /// The prior fit after the search reads the scan resampled to this many
     /// mean template edges, as the registration does
     /// ([`super::RegistrationOptions::scan_resolution`]); `None`: as it is.
@@ -123,12 +137,9 @@ pub struct DetectionOptions {
     /// 5.94 %; one 0.04 to 0.01: 0.919 / 3.559 / 0.909 / 2.258, 6.66 /
     /// 6.37; 0.04 to 0.01 with the expression's to 0.025: 0.972 / 3.723 /
     /// 0.965 / 2.262, 6.15 / 5.82; to 0.03: 0.997 / 3.969 (a scan from
-    /// behind slid off) / 0.993 / 2.247, 6.07 / 5.66. The robust scale
-    /// stays wide to the end (`robust_scale` 1): a scan from behind gives
-    /// the fit few points, and the registration's tighter end dropped them
-    /// (any pose 3.723 -> 4.040 mm at 1 to 0.6, 4.032 at 1 to 0.8, though
-    /// dev gained, 0.972 -> 0.937 at 0.6, and so did the hair and the real
-    /// scans).
+    /// behind slid off) / 0.993 / 2.247, 6.07 / 5.66. Its robust scale
+    /// ends at 0.6 edges for a scan that shows the face, at 1 for one
+    /// that does not (see `tight_robust_coverage`).
     pub prior_fit: PriorFitOptions,
 }
 
@@ -154,13 +165,14 @@ impl Default for DetectionOptions {
             shown_distance_iod: 0.08,
             landmark_weight: 0.1,
             uncertain_coverage: 0.27,
+            tight_robust_coverage: 0.4,
             scan_resolution: Some(0.6),
             prior_fit: PriorFitOptions {
                 iterations: 120,
                 coarse_iterations: 104,
                 noise_iod: [0.04, 0.01],
                 expression_noise_iod: Some([0.04, 0.025]),
-                robust_scale: [1.0, 1.0],
+                robust_scale: [1.0, 0.6],
                 ..PriorFitOptions::default()
             },
         }
@@ -421,6 +433,7 @@ pub fn detect_landmarks(
             ("shown_distance_iod", options.shown_distance_iod),
             ("landmark_weight", options.landmark_weight),
             ("uncertain_coverage", options.uncertain_coverage),
+            ("tight_robust_coverage", options.tight_robust_coverage),
         ],
     )
     .map_err(RegisterError::Invalid)?;
@@ -710,13 +723,22 @@ pub fn detect_landmarks(
                 edge,
             };
             let prior_to_scan = pose.then_after(&prior_frame(prior, tpos)?);
+            // A tight robust scale at the end of the fit keeps hair off the
+            // face, but a scan from behind gives the fit too few face points
+            // to keep: there the scale stays wide.
+            let shown = options.shown_distance_iod * iod_t * pose.scale;
+            let posed: Vec<Point3<f64>> = face_region.iter().map(|&v| pose.apply(&tpos[v])).collect();
+            let mut fit_options = options.prior_fit.clone();
+            if coverage(&scan_surface, &posed, shown) < options.tight_robust_coverage {
+                fit_options.robust_scale[1] = fit_options.robust_scale[0];
+            }
             fit_prior(
                 prior,
                 &template.mesh.triangles,
                 &template.landmarks,
                 &target,
                 &prior_to_scan,
-                &options.prior_fit,
+                &fit_options,
             )
             .positions
         }
@@ -725,11 +747,8 @@ pub fn detect_landmarks(
 
     // 4. The landmarks, and whether the scan shows them.
     let shown = options.shown_distance_iod * iod_t * pose.scale;
-    let face_coverage = face_region
-        .iter()
-        .filter(|&&v| scan_surface.closest_point_within(&face[v], shown).is_some())
-        .count() as f64
-        / face_region.len().max(1) as f64;
+    let fitted_face: Vec<Point3<f64>> = face_region.iter().map(|&v| face[v]).collect();
+    let face_coverage = coverage(&scan_surface, &fitted_face, shown);
     let mut landmarks = Vec::with_capacity(template.landmarks.len());
     let mut fitted = Vec::with_capacity(template.landmarks.len());
     let mut confidence = Vec::with_capacity(template.landmarks.len());
@@ -764,4 +783,13 @@ pub fn detect_landmarks(
         prior_fitted: prior.is_some(),
         seconds: t_start.elapsed().as_secs_f64(),
     })
+}
+
+/// The share of `points` within `distance` of the scan.
+fn coverage(scan: &SurfaceIndex, points: &[Point3<f64>], distance: f64) -> f64 {
+    let shown = points
+        .iter()
+        .filter(|p| scan.closest_point_within(p, distance).is_some())
+        .count();
+    shown as f64 / points.len().max(1) as f64
 }
