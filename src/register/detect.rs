@@ -714,6 +714,8 @@ pub fn detect_landmarks(
         .and_then(|k| crate::mesh::resample::resample_to_edge(scan, k * edge))
         .map(|m| TriMesh::new(m.positions, m.triangles));
     let scan_surface = SurfaceIndex::new(resampled.as_ref().unwrap_or(scan)).map_err(RegisterError::Scan)?;
+    // How near the scan a face point must be to count as shown.
+    let shown = options.shown_distance_iod * iod_t * pose.scale;
     let face: Vec<Point3<f64>> = match prior {
         Some(prior) => {
             let none = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); template.landmarks.len()];
@@ -726,10 +728,9 @@ pub fn detect_landmarks(
             // A tight robust scale at the end of the fit keeps hair off the
             // face, but a scan from behind gives the fit too few face points
             // to keep: there the scale stays wide.
-            let shown = options.shown_distance_iod * iod_t * pose.scale;
-            let posed: Vec<Point3<f64>> = face_region.iter().map(|&v| pose.apply(&tpos[v])).collect();
+            let posed = face_region.iter().map(|&v| pose.apply(&tpos[v]));
             let mut fit_options = options.prior_fit.clone();
-            if coverage(&scan_surface, &posed, shown) < options.tight_robust_coverage {
+            if coverage(&scan_surface, posed, shown) < options.tight_robust_coverage {
                 fit_options.robust_scale[1] = fit_options.robust_scale[0];
             }
             fit_prior(
@@ -746,9 +747,7 @@ pub fn detect_landmarks(
     };
 
     // 4. The landmarks, and whether the scan shows them.
-    let shown = options.shown_distance_iod * iod_t * pose.scale;
-    let fitted_face: Vec<Point3<f64>> = face_region.iter().map(|&v| face[v]).collect();
-    let face_coverage = coverage(&scan_surface, &fitted_face, shown);
+    let face_coverage = coverage(&scan_surface, face_region.iter().map(|&v| face[v]), shown);
     let mut landmarks = Vec::with_capacity(template.landmarks.len());
     let mut fitted = Vec::with_capacity(template.landmarks.len());
     let mut confidence = Vec::with_capacity(template.landmarks.len());
@@ -786,10 +785,10 @@ pub fn detect_landmarks(
 }
 
 /// The share of `points` within `distance` of the scan.
-fn coverage(scan: &SurfaceIndex, points: &[Point3<f64>], distance: f64) -> f64 {
+fn coverage(scan: &SurfaceIndex, points: impl ExactSizeIterator<Item = Point3<f64>>, distance: f64) -> f64 {
+    let n = points.len();
     let shown = points
-        .iter()
         .filter(|p| scan.closest_point_within(p, distance).is_some())
         .count();
-    shown as f64 / points.len().max(1) as f64
+    shown as f64 / n.max(1) as f64
 }
