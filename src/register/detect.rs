@@ -7,8 +7,9 @@
 //! 2. **Pose**: a global search over rotations. The template's face (its
 //!    front, within about an inter-ocular distance of the nose tip) is
 //!    turned to look along directions spread over the sphere, at several
-//!    roll angles, with its nose tip on the scan's most forward point in
-//!    that direction. Each start is refined by point-to-plane ICP on a
+//!    roll angles, placed three ways: its nose tip on the scan's most
+//!    forward point in that direction, its head's centre on the scan's, or
+//!    its face's centre on the scan's. Each start is refined by point-to-plane ICP on a
 //!    subsample of the scan and scored by the fraction of face points with
 //!    a scan point close by whose normal agrees. The best starts are
 //!    refined further, the scale with them, and (in a known unit) once more
@@ -93,10 +94,10 @@ pub struct DetectionOptions {
     pub landmark_weight: f64,
     /// A face coverage ([`Detection::face_coverage`]) below this makes the
     /// detection `uncertain`. On facebench's any-pose suite and its seeds +
-    /// 7000, six scans from behind the head register 2.6-28 mm off. Five
-    /// of them cover 0.005-0.25 (p10, 28 mm off, at 0.2504) and one (p04,
+    /// 7000, six scans from behind the head register 2.6-14 mm off. Five
+    /// of them cover 0.005-0.25 (h15, 2.6 mm off, at 0.249) and one (p04,
     /// 5 mm) 0.35. Every other scan covers 0.29 or more (p06, 1.1 mm off, at
-    /// 0.294), the real scans 0.91-0.94.
+    /// 0.293), the real scans 0.90-0.94.
     pub uncertain_coverage: f64,
     /// The prior fit's robust scale narrows to `prior_fit.robust_scale[1]`
     /// only when the template at the found pose covers at least this share
@@ -519,6 +520,7 @@ pub fn detect_landmarks(
     // 2. The global search, for one scale guess: the refined poses, best first.
     let scan_centre = all.points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / all.points.len() as f64;
     let template_centre = tpos.iter().map(|p| p.coords).sum::<Vector3<f64>>() / tpos.len() as f64;
+    let face_centre = face_region.iter().map(|&i| tpos[i].coords).sum::<Vector3<f64>>() / face_region.len() as f64;
     let tolerance = options.tolerance_iod * iod_t;
     // The nose tip of a pose, in the scan's frame.
     let nose_of = |c: &Candidate| c.pose.inverse().apply(&nose);
@@ -545,10 +547,14 @@ pub fn detect_landmarks(
                         2.0 * std::f64::consts::PI * r as f64 / options.rolls as f64,
                     );
                     let rotation = roll * turn;
-                    // Template to scan: nose on the tip, or centre on centre.
+                    // Template to scan: nose on the tip, the head's centre on
+                    // the scan's (a scan of the head), or the face's centre on
+                    // the scan's (a scan of the face alone, whose most forward
+                    // point seen from behind is no nose tip).
                     [
                         tip.coords - rotation * nose.coords * scale_guess,
                         scan_centre - rotation * template_centre * scale_guess,
+                        scan_centre - rotation * face_centre * scale_guess,
                     ]
                     .map(|translation| {
                         Similarity {
@@ -657,7 +663,7 @@ pub fn detect_landmarks(
     };
     let mut scale_guess = first_guess;
     let mut refined = search(scale_guess);
-    let mut starts = options.directions * options.rolls * 2;
+    let mut starts = options.directions * options.rolls * 3;
     let direction = saturation(&refined, scale_guess);
     if direction != 0 {
         let next = if direction > 0 {
