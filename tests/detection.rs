@@ -224,3 +224,42 @@ fn the_expression_follows_its_own_prior_schedule() {
     println!("detected face: {free:.3} mm with the default schedule, {held:.3} mm with the expression held");
     assert!(free < 0.8 * held, "{free:.3} against {held:.3} mm");
 }
+
+/// Hair lies in front of the skin, never behind it: the detection's fit
+/// lets scan points in front of the face go sooner than those behind it,
+/// and the forehead under a fringe is found closer than with symmetric weights.
+#[test]
+fn the_fit_lets_hair_in_front_of_the_face_go() {
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let model = common::ict_model();
+    let s = simulate(
+        &model,
+        &ScanSpec {
+            identity: morphface::synth::seeded_identity(41, 100),
+            expression: Expression::Neutral,
+            rotation_deg: [-30.0, 60.0, 100.0],
+            translation_mm: [40.0, -120.0, 700.0],
+            unit: Unit::Millimetres,
+            views_deg: vec![-35.0, 35.0],
+            detail_mm: 1.5,
+            occluders: vec![morphface::synth::Occluder::Hair],
+            seed: 41,
+            ..Default::default()
+        },
+    );
+    let face_error = |options: &DetectionOptions| {
+        let d = detect_landmarks(&template, Some(&prior), &s.scan, options).unwrap();
+        let e: Vec<f64> = (0..s.truth.len())
+            .filter(|&i| s.visible[i])
+            .map(|i| (d.face[i] - s.truth[i]).norm())
+            .collect();
+        e.iter().sum::<f64>() / e.len() as f64
+    };
+    let default = DetectionOptions::default();
+    let mut symmetric = default.clone();
+    symmetric.prior_fit.front_robust_factor = 1.0;
+    let (one_sided, both) = (face_error(&default), face_error(&symmetric));
+    println!("detected face under hair: {one_sided:.3} mm one-sided, {both:.3} mm symmetric");
+    assert!(one_sided < 0.9 * both, "{one_sided:.3} against {both:.3} mm");
+}

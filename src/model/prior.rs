@@ -20,7 +20,7 @@ use crate::mesh::TriMesh;
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
 use crate::rigid::{Similarity, umeyama};
 use crate::spatial::SurfaceIndex;
-use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, Status, Target};
+use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, RobustWeight, Status, Target};
 use nalgebra::{DMatrix, DVector, Point3};
 use std::path::Path;
 
@@ -300,6 +300,15 @@ pub struct PriorFitOptions {
     /// triangles, but point-to-surface errors of 0.86 / 0.99 / 1.29 %, the
     /// rise under the nose, where the fit no longer follows his scan.
     pub robust_scale: [f64; 2],
+    /// A factor on the robust scale for the scan points in front of the
+    /// face (along its outward normal): hair, hands and glasses lie in
+    /// front of the skin, never behind it, so those points may be let go
+    /// sooner. 1: the weights are symmetric. The registration's fit keeps
+    /// 1; the detection's uses 0.75 ([`crate::register::DetectionOptions::prior_fit`]).
+    /// A factor well below 1 pulls the face into the skin: facebench dev
+    /// without landmarks 0.952 mm at 1, 0.927 at 0.75, 1.013 at 0.5
+    /// (d16's off-model bumps 1.36 -> 2.40).
+    pub front_robust_factor: f64,
     /// Prior standard deviation of the relative size change δ (0: the
     /// landmark similarity's scale stays).
     pub size_sigma: f64,
@@ -356,6 +365,7 @@ impl Default for PriorFitOptions {
             landmark_weight: [10.0, 1.0],
             distance_limit: [10.0, 3.0],
             robust_scale: [1.0, 0.8],
+            front_robust_factor: 1.0,
             size_sigma: 0.05,
             coarse_iterations: 52,
             detail_modes: 100,
@@ -398,6 +408,7 @@ impl PriorFitOptions {
                 ("distance_limit[1]", self.distance_limit[1]),
                 ("robust_scale[0]", self.robust_scale[0]),
                 ("robust_scale[1]", self.robust_scale[1]),
+                ("front_robust_factor", self.front_robust_factor),
                 ("detail_width_iod", self.detail_width_iod),
             ],
         )?;
@@ -676,9 +687,19 @@ impl<'a> PriorFitBasis<'a> {
             let mut r = rules.clone();
             r.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
             // Occluders and hair sit millimetres off the skin: robust weights keep them from dragging the fit.
-            r.robust = Some(crate::spatial::correspondence::RobustWeight::GemanMcClure { scale: robust_scale });
-            let (corr, _) =
+            r.robust = Some(RobustWeight::GemanMcClure { scale: robust_scale });
+            let (mut corr, _) =
                 correspondence::find_hinted(&q, &qn, &Target::Surface(scan), &r, edge, None, previous.as_deref());
+            if options.front_robust_factor != 1.0 {
+                let front = RobustWeight::GemanMcClure {
+                    scale: robust_scale * options.front_robust_factor,
+                };
+                for ((c, p), n) in corr.iter_mut().zip(&q).zip(&qn) {
+                    if c.status == Status::Accepted && (c.target - p).dot(n) > 0.0 {
+                        c.weight = front.weight(c.distance);
+                    }
+                }
+            }
             // Each accepted closest point contributes its residual along the scan
             // normal (tangential sliding costs nothing, which removes the bias of
             // point-to-point closest points); every sample vertex a weak
@@ -1252,6 +1273,13 @@ mod tests {
                 ..Default::default()
             },
             "robust_scale[1]",
+        );
+        bad(
+            PriorFitOptions {
+                front_robust_factor: 0.0,
+                ..Default::default()
+            },
+            "front_robust_factor",
         );
         bad(
             PriorFitOptions {

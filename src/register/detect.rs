@@ -99,10 +99,12 @@ pub struct DetectionOptions {
     /// 5 mm) 0.35. Every other scan covers 0.29 or more (p06, 1.1 mm off, at
     /// 0.293), the real scans 0.90-0.94.
     pub uncertain_coverage: f64,
-    /// The prior fit's robust scale narrows to `prior_fit.robust_scale[1]`
-    /// only when the template at the found pose covers at least this share
-    /// of the face (measured as [`Detection::face_coverage`]); below it
-    /// the scale stays at `robust_scale[0]`. The tight end keeps hair and
+    /// The prior fit's robust scale narrows to `prior_fit.robust_scale[1]`,
+    /// and narrows further in front of the face by
+    /// `prior_fit.front_robust_factor`, only when the template at the
+    /// found pose covers at least this share of the face (measured as
+    /// [`Detection::face_coverage`]); below it the scale stays at
+    /// `robust_scale[0]`, the same on both sides. The tight end keeps hair and
     /// the like off a face the scan shows, but a scan from behind gives
     /// the fit few face points, and it dropped them. facebench without
     /// landmarks, dev / any pose / their seeds + 7000, with `robust_scale`
@@ -140,7 +142,15 @@ pub struct DetectionOptions {
     /// 0.965 / 2.262, 6.15 / 5.82; to 0.03: 0.997 / 3.969 (a scan from
     /// behind slid off) / 0.993 / 2.247, 6.07 / 5.66. Its robust scale
     /// ends at 0.6 edges for a scan that shows the face, at 1 for one
-    /// that does not (see `tight_robust_coverage`).
+    /// that does not (see `tight_robust_coverage`). For a scan that shows
+    /// the face, the scan points in front of it (hair, a hand) have a
+    /// robust scale 0.75 times that of the points behind it
+    /// (`front_robust_factor`). Against symmetric weights, on the same
+    /// suites and scans: 0.952 / 2.377 / 0.945 / 2.254 mm and 6.07 / 5.68 %
+    /// become 0.927 / 2.326 / 0.943 / 2.304 and 5.90 / 5.48 (the hair
+    /// cases d05 1.48 -> 1.00, p05 1.16 -> 0.81, p12 4.07 -> 3.51; the
+    /// sphere over an eye, h08, 1.86 -> 2.61); at 0.85, 0.926 / 2.337 /
+    /// 0.947 / 2.263 and 6.03 / 5.66.
     pub prior_fit: PriorFitOptions,
 }
 
@@ -174,6 +184,7 @@ impl Default for DetectionOptions {
                 noise_iod: [0.04, 0.01],
                 expression_noise_iod: Some([0.04, 0.025]),
                 robust_scale: [1.0, 0.6],
+                front_robust_factor: 0.75,
                 ..PriorFitOptions::default()
             },
         }
@@ -731,13 +742,15 @@ pub fn detect_landmarks(
                 edge,
             };
             let prior_to_scan = pose.then_after(&prior_frame(prior, tpos)?);
-            // A tight robust scale at the end of the fit keeps hair off the
-            // face, but a scan from behind gives the fit too few face points
-            // to keep: there the scale stays wide.
+            // A tight robust scale at the end of the fit, tighter still in
+            // front of the face, keeps hair off it, but a scan from behind
+            // gives the fit too few face points to keep: there the scale
+            // stays wide and symmetric.
             let posed = face_region.iter().map(|&v| pose.apply(&tpos[v]));
             let mut fit_options = options.prior_fit.clone();
             if coverage(&scan_surface, posed, shown) < options.tight_robust_coverage {
                 fit_options.robust_scale[1] = fit_options.robust_scale[0];
+                fit_options.front_robust_factor = 1.0;
             }
             fit_prior(
                 prior,
