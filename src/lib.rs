@@ -40,6 +40,7 @@ pub mod parallel;
 pub mod register;
 pub mod render;
 pub mod rigid;
+mod schedule;
 pub mod spatial;
 pub mod synth;
 

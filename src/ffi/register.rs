@@ -12,6 +12,7 @@ use crate::register::detect::{DetectionOptions, detect_landmarks};
 use crate::register::{
     RegisterError, Registration, RegistrationInput, RegistrationOptions, ScanLandmarks, Template, register,
 };
+use crate::schedule::{geometric, progress};
 use std::ffi::c_void;
 
 /// A registration template: mesh, landmark vertices, regions (neck, back of
@@ -347,10 +348,7 @@ pub unsafe extern "C" fn mf_register(
                 if stiffness_given {
                     let k = o.stages as usize;
                     schedule.stiffness = (0..k)
-                        .map(|i| {
-                            let s = if k > 1 { i as f64 / (k - 1) as f64 } else { 1.0 };
-                            o.stiffness_first * (o.stiffness_last / o.stiffness_first).powf(s)
-                        })
+                        .map(|i| geometric([o.stiffness_first, o.stiffness_last], progress(i, k)))
                         .collect();
                 }
                 if o.iterations_per_stage != 0 {

@@ -19,6 +19,7 @@ use crate::linalg::{column, column_mut, gram_product, product};
 use crate::mesh::TriMesh;
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
 use crate::rigid::{Similarity, umeyama};
+use crate::schedule::{linear, progress};
 use crate::spatial::SurfaceIndex;
 use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, RobustWeight, Status, Target};
 use faer::linalg::solvers::Solve;
@@ -541,12 +542,7 @@ pub fn fit_scan(
     let mut last = None;
     let iterations = options.iterations.max(1);
     for it in 0..iterations {
-        let s = if iterations > 1 {
-            it as f64 / (iterations - 1) as f64
-        } else {
-            1.0
-        };
-        let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
+        let limit = linear(options.distance_limit, progress(it, iterations));
         let fitted = design.instance(&alpha);
         mesh.positions = fitted.iter().map(|p| pose.apply(p)).collect();
         let normals = vertex_normals(&mesh, NormalWeighting::Angle);

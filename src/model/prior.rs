@@ -19,6 +19,7 @@ use crate::io::npz::{NpyData, read_array_from, write_npz};
 use crate::mesh::TriMesh;
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
 use crate::rigid::{Similarity, umeyama};
+use crate::schedule::{geometric, linear, progress};
 use crate::spatial::SurfaceIndex;
 use crate::spatial::correspondence::{self, CorrespondenceRules, DistanceLimit, RobustWeight, Status, Target};
 use nalgebra::{DMatrix, DVector, Point3};
@@ -640,12 +641,8 @@ impl<'a> PriorFitBasis<'a> {
             if iter == coarse_iterations {
                 previous = None;
             }
-            let s = if options.iterations > 1 {
-                iter as f64 / (options.iterations - 1) as f64
-            } else {
-                1.0
-            };
-            let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
+            let s = progress(iter, options.iterations);
+            let limit = linear(options.distance_limit, s);
             let sigma = geometric(options.noise_iod, s) * iod_template;
             let expression_noise = options
                 .expression_noise_iod
@@ -827,11 +824,6 @@ impl<'a> PriorFitBasis<'a> {
             landmark_trust,
         }
     }
-}
-
-/// The value a fraction `s` of the way from `first` to `last` on a log scale.
-fn geometric([first, last]: [f64; 2], s: f64) -> f64 {
-    first * (last / first).powf(s)
 }
 
 /// One Gauss-Newton step of the rigid part of `t` (prior frame to scan):

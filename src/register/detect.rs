@@ -31,6 +31,7 @@ use crate::mesh::TriMesh;
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
 use crate::model::prior::{FitTarget, PriorFitOptions, ShapePrior, fit_prior};
 use crate::rigid::Similarity;
+use crate::schedule::{geometric, progress};
 use crate::spatial::{PointIndex, SurfaceIndex};
 use nalgebra::{Point3, Rotation3, SMatrix, SVector, Unit, Vector3};
 use rayon::prelude::*;
@@ -340,12 +341,7 @@ impl TemplateSurface {
     ) -> Similarity {
         let template = self.index.points();
         for it in 0..iterations {
-            let s = if iterations > 1 {
-                it as f64 / (iterations - 1) as f64
-            } else {
-                1.0
-            };
-            let limit = far * (near / far).powf(s);
+            let limit = geometric([far, near], progress(it, iterations));
             let moved: Vec<Point3<f64>> = scan.points.iter().map(|p| q.apply(p)).collect();
             // Unknowns: rotation (small angles), translation and a relative
             // scale change about the pairs' centre, lengths in `near` units so

@@ -12,6 +12,7 @@ use crate::mesh::TriMesh;
 use crate::mesh::deformation::{DeformationGradient, NormalColumn, deformation_smoothness, normal_column};
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
 use crate::mesh::resample::mean_edge_length_estimate;
+use crate::schedule::{geometric, linear, progress};
 use crate::spatial::SurfaceIndex;
 use crate::spatial::correspondence::{self, Correspondence, DistanceLimit, RobustWeight, Status, Target};
 use nalgebra::{Point3, Vector3};
@@ -115,14 +116,9 @@ pub fn fit(
     let mut previous: Option<Vec<Correspondence>> = None;
     let mut scan_to_template = ScanToTemplate::new(scan, edge, schedule.scan_to_template);
     for (stage, &alpha) in schedule.stiffness.iter().enumerate() {
-        let s = if stages > 1 {
-            stage as f64 / (stages - 1) as f64
-        } else {
-            1.0
-        };
-        let lw = schedule.landmark_weight;
-        let gamma = lw[0] * (lw[1] / lw[0]).powf(s) * landmark_trust;
-        let limit = options.distance_limit[0] + (options.distance_limit[1] - options.distance_limit[0]) * s;
+        let s = progress(stage, stages);
+        let gamma = geometric(schedule.landmark_weight, s) * landmark_trust;
+        let limit = linear(options.distance_limit, s);
         let mut rules = options.rules.clone();
         rules.max_distance = Some(DistanceLimit::EdgeMultiple(limit));
         if schedule.robust_scale > 0.0 {
