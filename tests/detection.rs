@@ -227,7 +227,7 @@ fn the_expression_follows_its_own_prior_schedule() {
 
 /// Hair lies in front of the skin, never behind it: the detection's fit
 /// lets scan points in front of the face go sooner than those behind it,
-/// and the forehead under a fringe is found closer than with symmetric weights.
+/// and a face under a fringe is found closer than with symmetric weights.
 #[test]
 fn the_fit_lets_hair_in_front_of_the_face_go() {
     let template = Template::default_ict().unwrap();

@@ -9,11 +9,12 @@
 //!    turned to look along directions spread over the sphere, at several
 //!    roll angles, placed three ways: its nose tip on the scan's most
 //!    forward point in that direction, its head's centre on the scan's, or
-//!    its face's centre on the scan's. Each start is refined by point-to-plane ICP on a
-//!    subsample of the scan and scored by the fraction of face points with
-//!    a scan point close by whose normal agrees. The best starts are
-//!    refined further, the scale with them, and (in a known unit) once more
-//!    at the unit's size: a head's size prior ranks the two.
+//!    its face's centre on the scan's. Each start is refined by
+//!    point-to-plane ICP on a subsample of the scan and scored by the
+//!    fraction of face points with a scan point close by whose normal
+//!    agrees. The best starts are refined further, the scale with them, and
+//!    (in a known unit) once more at the unit's size: a head's size prior
+//!    ranks the two.
 //! 3. **Shape**: the shape prior (when there is one) fitted from that pose,
 //!    without landmarks.
 //! 4. **Landmarks**: the fitted face's landmark vertices; one the scan does
