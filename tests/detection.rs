@@ -8,10 +8,20 @@ use morphface::model::ict::Expression;
 use morphface::model::prior::ShapePrior;
 use morphface::register::detect::{DetectionOptions, detect_landmarks};
 use morphface::register::{RegisterError, RegistrationInput, RegistrationOptions, ScanLandmarks, Template, register};
-use morphface::synth::{ScanSpec, SimulatedScan, Unit, simulate};
+use morphface::synth::{Occluder, ScanSpec, SimulatedScan, Unit, simulate};
 use nalgebra::{Point3, Vector3};
 
 fn scan(seed: u64, rotation_deg: [f64; 3], unit: Unit, expression: Expression) -> SimulatedScan {
+    scan_with(seed, rotation_deg, unit, expression, Vec::new())
+}
+
+fn scan_with(
+    seed: u64,
+    rotation_deg: [f64; 3],
+    unit: Unit,
+    expression: Expression,
+    occluders: Vec<Occluder>,
+) -> SimulatedScan {
     let model = common::ict_model();
     simulate(
         &model,
@@ -23,10 +33,22 @@ fn scan(seed: u64, rotation_deg: [f64; 3], unit: Unit, expression: Expression) -
             unit,
             views_deg: vec![-35.0, 35.0],
             detail_mm: 1.5,
+            occluders,
             seed,
             ..Default::default()
         },
     )
+}
+
+/// Mean distance (scan units) of the detected face's vertices from the
+/// truth, over the vertices the scanner saw.
+fn detected_face_error(template: &Template, prior: &ShapePrior, s: &SimulatedScan, options: &DetectionOptions) -> f64 {
+    let d = detect_landmarks(template, Some(prior), &s.scan, options).unwrap();
+    let e: Vec<f64> = (0..s.truth.len())
+        .filter(|&i| s.visible[i])
+        .map(|i| (d.face[i] - s.truth[i]).norm())
+        .collect();
+    e.iter().sum::<f64>() / e.len() as f64
 }
 
 /// Far from upright, in three units: the detected landmarks lie near the
@@ -209,14 +231,7 @@ fn the_expression_follows_its_own_prior_schedule() {
     let template = Template::default_ict().unwrap();
     let prior = ShapePrior::default_ict().unwrap();
     let s = scan(31, [10.0, -20.0, 5.0], Unit::Millimetres, Expression::Surprise);
-    let face_error = |options: &DetectionOptions| {
-        let d = detect_landmarks(&template, Some(&prior), &s.scan, options).unwrap();
-        let e: Vec<f64> = (0..s.truth.len())
-            .filter(|&i| s.visible[i])
-            .map(|i| (d.face[i] - s.truth[i]).norm())
-            .collect();
-        e.iter().sum::<f64>() / e.len() as f64
-    };
+    let face_error = |options: &DetectionOptions| detected_face_error(&template, &prior, &s, options);
     let default = DetectionOptions::default();
     let mut neutral = default.clone();
     neutral.prior_fit.expression_noise_iod = Some([1.0, 1.0]);
@@ -232,30 +247,14 @@ fn the_expression_follows_its_own_prior_schedule() {
 fn the_fit_lets_hair_in_front_of_the_face_go() {
     let template = Template::default_ict().unwrap();
     let prior = ShapePrior::default_ict().unwrap();
-    let model = common::ict_model();
-    let s = simulate(
-        &model,
-        &ScanSpec {
-            identity: morphface::synth::seeded_identity(41, 100),
-            expression: Expression::Neutral,
-            rotation_deg: [-30.0, 60.0, 100.0],
-            translation_mm: [40.0, -120.0, 700.0],
-            unit: Unit::Millimetres,
-            views_deg: vec![-35.0, 35.0],
-            detail_mm: 1.5,
-            occluders: vec![morphface::synth::Occluder::Hair],
-            seed: 41,
-            ..Default::default()
-        },
+    let s = scan_with(
+        41,
+        [-30.0, 60.0, 100.0],
+        Unit::Millimetres,
+        Expression::Neutral,
+        vec![Occluder::Hair],
     );
-    let face_error = |options: &DetectionOptions| {
-        let d = detect_landmarks(&template, Some(&prior), &s.scan, options).unwrap();
-        let e: Vec<f64> = (0..s.truth.len())
-            .filter(|&i| s.visible[i])
-            .map(|i| (d.face[i] - s.truth[i]).norm())
-            .collect();
-        e.iter().sum::<f64>() / e.len() as f64
-    };
+    let face_error = |options: &DetectionOptions| detected_face_error(&template, &prior, &s, options);
     let default = DetectionOptions::default();
     let mut symmetric = default.clone();
     symmetric.prior_fit.front_robust_factor = 1.0;
