@@ -262,3 +262,47 @@ fn the_fit_lets_hair_in_front_of_the_face_go() {
     println!("detected face under hair: {one_sided:.3} mm one-sided, {both:.3} mm symmetric");
     assert!(one_sided < 0.9 * both, "{one_sided:.3} against {both:.3} mm");
 }
+
+/// An open mouth shows as a gap in the scan between the lips: the
+/// detection reads its rims (and says so) and keeps the inner lips within
+/// reach of them. Where the fit finds the lips anyway, as on these open
+/// mouths in several poses, the rims leave them where they are: the
+/// detected inner lips are no farther from the truth than without them.
+/// (`register::lips`' unit tests check the rims themselves and that a
+/// scan without an opening has none.)
+#[test]
+fn an_open_mouth_bounds_the_inner_lips() {
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let with = DetectionOptions::default();
+    let without = DetectionOptions {
+        lips_from_mouth_opening: false,
+        ..with.clone()
+    };
+    let inner_lip_error = |s: &SimulatedScan, options: &DetectionOptions| {
+        let d = detect_landmarks(&template, Some(&prior), &s.scan, options).unwrap();
+        let e = (60..68)
+            .map(|l| (d.fitted_landmarks[l] - s.truth[template.landmarks[l] as usize]).norm())
+            .sum::<f64>()
+            / 8.0;
+        (e, d.lips_from_mouth_opening)
+    };
+    let (mut sum_with, mut sum_without) = (0.0, 0.0);
+    for (seed, rotation, expression) in [
+        (51, [5.0, 10.0, 0.0], Expression::Surprise),
+        (52, [-10.0, -25.0, 5.0], Expression::Fear),
+        (53, [150.0, 20.0, 30.0], Expression::Surprise),
+    ] {
+        let s = scan(seed, rotation, Unit::Millimetres, expression);
+        let (e_with, read) = inner_lip_error(&s, &with);
+        let (e_without, _) = inner_lip_error(&s, &without);
+        println!("seed {seed}: inner lips {e_with:.2} mm with the rims, {e_without:.2} without");
+        assert!(read, "seed {seed}: the open mouth's rims were not read");
+        sum_with += e_with;
+        sum_without += e_without;
+    }
+    assert!(
+        sum_with <= 1.05 * sum_without,
+        "{sum_with:.2} against {sum_without:.2} mm"
+    );
+}

@@ -448,8 +448,63 @@ pub struct FitTarget<'a> {
     pub scan: &'a SurfaceIndex,
     /// Scan position of each landmark, in the template's landmark order (NaN: missing).
     pub landmarks: &'a [Point3<f64>],
+    /// Landmarks bounded by a curve (a lip's rim) rather than placed: at
+    /// every iteration each is pulled towards its curve only when the fit
+    /// has it farther away than the curve's tolerance ([`LandmarkCurve::target`]).
+    /// Their `landmarks` entries must be finite (a point on the curve).
+    pub curves: &'a [LandmarkCurve],
     /// Mean template edge length in scan units (scales the distance limits).
     pub edge: f64,
+}
+
+/// A polyline in the scan's frame along which a landmark may slide.
+pub struct LandmarkCurve {
+    /// The landmark's index in the template's landmark order.
+    pub landmark: usize,
+    pub points: Vec<Point3<f64>>,
+    /// A unit direction the landmark is free along (zero: none): the
+    /// target keeps the landmark's own offset from the curve along it. A
+    /// rim seen from the front says where the lips part across the face,
+    /// not how deep their inner edge lies.
+    pub free: nalgebra::Vector3<f64>,
+    /// A landmark this close to the curve (after the free direction) is
+    /// left where it is, and one farther is pulled to this distance only:
+    /// the curve is a bound on where the landmark may be, not its place.
+    pub tolerance: f64,
+}
+
+impl LandmarkCurve {
+    /// The target for a landmark at `p`: the curve's closest point, moved
+    /// by `p`'s offset along the free direction, then back towards `p` by
+    /// the tolerance; `None` within the tolerance, where the curve does not
+    /// pull (the fit then leaves the landmark out of that iteration).
+    pub fn target(&self, p: &Point3<f64>) -> Option<Point3<f64>> {
+        let c = self.closest(p);
+        let c = c + self.free * self.free.dot(&(p - c));
+        let off = p - c;
+        let d = off.norm();
+        (d > self.tolerance).then(|| c + off * (self.tolerance / d))
+    }
+
+    /// The curve's point closest to `p` (`p` itself for an empty curve).
+    pub fn closest(&self, p: &Point3<f64>) -> Point3<f64> {
+        let mut best = (f64::INFINITY, *p);
+        for (i, a) in self.points.iter().enumerate() {
+            let b = self.points.get(i + 1).unwrap_or(a);
+            let ab = b - a;
+            let t = if ab.norm_squared() > 0.0 {
+                ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let q = a + ab * t;
+            let d = (q - p).norm_squared();
+            if d < best.0 {
+                best = (d, q);
+            }
+        }
+        best.1
+    }
 }
 
 /// Fits `prior` to a scan (model-space ICP). `triangles` are the prior's
@@ -620,8 +675,13 @@ impl<'a> PriorFitBasis<'a> {
                 .all(|&(l, _)| target.landmarks[l].iter().all(|x| x.is_finite())),
             "the target's landmarks are finite where the basis's are"
         );
-        let lm_pairs: Vec<(usize, Point3<f64>)> =
+        let mut lm_pairs: Vec<(usize, Point3<f64>)> =
             self.landmarks.iter().map(|&(l, v)| (v, target.landmarks[l])).collect();
+        let lm_curves: Vec<Option<&LandmarkCurve>> = self
+            .landmarks
+            .iter()
+            .map(|&(l, _)| target.curves.iter().find(|c| c.landmark == l))
+            .collect();
         let coarse_iterations = options.coarse_iterations.min(options.iterations);
         let mut x = DVector::<f64>::zeros(k);
         let mut t = *initial;
@@ -666,9 +726,24 @@ impl<'a> PriorFitBasis<'a> {
                 .zip(&displacement)
                 .map(|(&v, d)| t.apply(&(prior.mean[v] + d)))
                 .collect();
-            if iter == trust_iteration && !lm_pairs.is_empty() && options.landmark_noise_iod > 0.0 {
+            // A curve's landmark pulls only from beyond its tolerance.
+            let mut lm_active = vec![true; lm_pairs.len()];
+            for (((v, target), curve), active) in lm_pairs.iter_mut().zip(&lm_curves).zip(&mut lm_active) {
+                if let Some(curve) = curve {
+                    match curve.target(&q[slot[v]]) {
+                        Some(p) => *target = p,
+                        None => *active = false,
+                    }
+                }
+            }
+            let annotated = lm_pairs
+                .iter()
+                .zip(&lm_curves)
+                .filter(|(_, c)| c.is_none())
+                .map(|(p, _)| p);
+            if iter == trust_iteration && annotated.clone().next().is_some() && options.landmark_noise_iod > 0.0 {
                 // Far enough for the shape to be the person's, not yet fitted to the last millimetre.
-                let mut residuals: Vec<f64> = lm_pairs.iter().map(|(v, ql)| (q[slot[v]] - ql).norm()).collect();
+                let mut residuals: Vec<f64> = annotated.map(|(v, ql)| (q[slot[v]] - ql).norm()).collect();
                 residuals.sort_by(f64::total_cmp);
                 let median = residuals[residuals.len() / 2];
                 let expected = options.landmark_noise_iod * iod_template * t.scale;
@@ -732,7 +807,7 @@ impl<'a> PriorFitBasis<'a> {
                         .map(|((x, y), z)| (nx * x + ny * y + nz * z) as f32),
                 );
             }
-            for (v, q) in &lm_pairs {
+            for ((v, q), _) in lm_pairs.iter().zip(&lm_active).filter(|(_, a)| **a) {
                 w_res[slot[v]] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
             }
             // In f32: the fit's largest product in about two thirds of the time
@@ -743,6 +818,14 @@ impl<'a> PriorFitBasis<'a> {
             let mut normal = DMatrix::<f64>::from_fn(k, k, |i, j| {
                 gram[(i, j)] + point_weight * level.btb[(i, j)] + lm_weight * level.lm_gram[(i, j)]
             });
+            for ((v, _), _) in lm_pairs.iter().zip(&lm_active).filter(|(_, a)| !**a) {
+                let (bx, by, bz) = level.block(slot[v], k);
+                for i in 0..k {
+                    for j in 0..k {
+                        normal[(i, j)] -= lm_weight * (bx[i] * bx[j] + by[i] * by[j] + bz[i] * bz[j]);
+                    }
+                }
+            }
             // Bᵀ w as one product.
             let w_flat: Vec<f64> = w_res.iter().flat_map(|g| [g.x, g.y, g.z]).collect();
             let bt_w = crate::linalg::gram_product(
@@ -792,7 +875,7 @@ impl<'a> PriorFitBasis<'a> {
                     scan_normals.push(c.normal);
                 }
             }
-            for (v, q) in &lm_pairs {
+            for ((v, q), _) in lm_pairs.iter().zip(&lm_active).filter(|(_, a)| **a) {
                 src.push(at_sample(slot[v]));
                 dst.push(*q);
                 ww.push(lm_weight);
@@ -1223,6 +1306,24 @@ fn unit_box_solve(n: &DMatrix<f64>, g: &DVector<f64>) -> Option<DVector<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_landmark_curve_pulls_only_from_beyond_its_tolerance() {
+        let curve = LandmarkCurve {
+            landmark: 62,
+            points: vec![Point3::new(-1.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0)],
+            free: nalgebra::Vector3::z(),
+            tolerance: 0.1,
+        };
+        assert_eq!(curve.closest(&Point3::new(0.5, 2.0, 3.0)), Point3::new(0.5, 0.0, 0.0));
+        assert_eq!(curve.closest(&Point3::new(3.0, 1.0, 0.0)), Point3::new(1.0, 0.0, 0.0));
+        // Within the tolerance across the curve, or off it only along the free direction: no pull.
+        assert_eq!(curve.target(&Point3::new(0.2, 0.05, 0.0)), None);
+        assert_eq!(curve.target(&Point3::new(0.2, 0.0, 5.0)), None);
+        // Beyond it: back to the tolerance, keeping the offset along the free direction.
+        let t = curve.target(&Point3::new(0.2, 1.0, 5.0)).unwrap();
+        assert!((t - Point3::new(0.2, 0.1, 5.0)).norm() < 1e-12, "{t:?}");
+    }
 
     #[test]
     fn fit_options_out_of_range_are_named() {

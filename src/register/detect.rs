@@ -25,6 +25,7 @@
 //! score alike ([`RegisterError::SeveralFaces`]): a confident wrong
 //! registration is worse than none.
 
+use super::lips;
 use super::start::{check_topology, prior_frame};
 use super::{RegisterError, Template};
 use crate::face;
@@ -154,6 +155,19 @@ pub struct DetectionOptions {
     /// sphere over an eye, h08, 1.86 -> 2.61); at 0.85, 0.926 / 2.337 /
     /// 0.947 / 2.263 and 6.03 / 5.66.
     pub prior_fit: PriorFitOptions,
+    /// Where the scan shows a gap between the lips at the found pose (an
+    /// open mouth), the prior fit keeps the template's inner-lip landmarks
+    /// (iBUG 61-63 and 65-67) within reach of the gap's upper and lower
+    /// rims ([`Detection::lips_from_mouth_opening`] says whether it did;
+    /// `register::lips`). Without them a fit may slide the lips shut over
+    /// the opening, where no scan holds them. facebench without landmarks,
+    /// mean visible error, without / with the rims: dev 0.927 / 0.934 mm
+    /// (d16, the random tangential field, 1.42 -> 1.52: the lips' vertices
+    /// join the fit's sample), its seeds + 7000 0.943 / 0.943, seeds + 9000
+    /// 1.147 / 1.061 (k13, a fearful face fitted with its mouth shut, 2.27
+    /// -> 0.81); any pose 2.326 / 2.327, its seeds + 7000 2.304 / 2.304 and
+    /// + 9000 5.383 / 5.383. The real scans' mouths are closed and unchanged.
+    pub lips_from_mouth_opening: bool,
 }
 
 impl Default for DetectionOptions {
@@ -189,6 +203,7 @@ impl Default for DetectionOptions {
                 front_robust_factor: 0.75,
                 ..PriorFitOptions::default()
             },
+            lips_from_mouth_opening: true,
         }
     }
 }
@@ -235,6 +250,9 @@ pub struct Detection {
     pub starts: usize,
     /// Whether the landmarks come from a fitted prior or the rigidly placed template.
     pub prior_fitted: bool,
+    /// Whether the prior fit read the inner lips off the rim of the scan's
+    /// mouth opening ([`DetectionOptions::lips_from_mouth_opening`]).
+    pub lips_from_mouth_opening: bool,
     pub seconds: f64,
 }
 
@@ -730,12 +748,27 @@ pub fn detect_landmarks(
     let scan_surface = SurfaceIndex::new(resampled.as_ref().unwrap_or(scan)).map_err(RegisterError::Scan)?;
     // How near the scan a face point must be to count as shown.
     let shown = options.shown_distance_iod * iod_t * pose.scale;
+    let mut lips_read = false;
     let face: Vec<Point3<f64>> = match prior {
         Some(prior) => {
-            let none = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); template.landmarks.len()];
+            // No landmarks, except the inner lips where the scan shows the
+            // mouth open: each kept within reach of its lip's rim.
+            let mut landmarks = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); template.landmarks.len()];
+            let curves = options
+                .lips_from_mouth_opening
+                .then(|| lips::mouth_opening_rims(template, &pose, &forward, scan_surface.mesh()))
+                .flatten()
+                .map(|rims| rims.curves(template, &pose, &forward, iod_t * pose.scale))
+                .unwrap_or_default();
+            for c in &curves {
+                let v = template.landmarks[c.landmark] as usize;
+                landmarks[c.landmark] = c.closest(&pose.apply(&tpos[v]));
+            }
+            lips_read = !curves.is_empty();
             let target = FitTarget {
                 scan: &scan_surface,
-                landmarks: &none,
+                landmarks: &landmarks,
+                curves: &curves,
                 edge,
             };
             let prior_to_scan = pose.then_after(&prior_frame(prior, tpos)?);
@@ -796,6 +829,7 @@ pub fn detect_landmarks(
         uncertain: face_coverage < options.uncertain_coverage,
         starts,
         prior_fitted: prior.is_some(),
+        lips_from_mouth_opening: lips_read,
         seconds: t_start.elapsed().as_secs_f64(),
     })
 }

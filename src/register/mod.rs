@@ -35,6 +35,7 @@ pub mod colour;
 pub mod constraints;
 pub mod detect;
 pub mod fit;
+mod lips;
 pub mod metrics;
 pub mod nicp;
 pub mod options;

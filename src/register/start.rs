@@ -88,6 +88,7 @@ impl<'a> StartPlan<'a> {
     /// the plan was made for) from the alignment.
     pub(crate) fn fit(&self, aligned: &Aligned, scan: &SurfaceIndex, scan_landmarks: &[Point3<f64>]) -> StartShape {
         let target = FitTarget {
+            curves: &[],
             scan,
             landmarks: scan_landmarks,
             edge: aligned.edge,
