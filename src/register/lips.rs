@@ -137,7 +137,7 @@ pub(crate) fn mouth_opening_rims(
     // below it, in the scan's frame.
     let mut upper = Vec::new();
     let mut lower = Vec::new();
-    for (&column, gap) in opening.columns.iter().zip(&opening.gap) {
+    for (column, gap) in (opening.first_column..).zip(&opening.gap) {
         let Some((lo, hi)) = *gap else { continue };
         let on_surface = |row: usize| depth.at(column, row).map(|z| to_scan(depth.u(column), depth.v(row), z));
         upper.extend(on_surface(hi + 1));
@@ -154,10 +154,10 @@ struct DepthImage {
     depth: Vec<Option<f64>>,
 }
 
-/// An opening: the grid columns it spans and, per column, its lowest and
-/// highest row (`None` where a ragged opening skips a column).
+/// An opening: the first grid column it spans and, per column from there,
+/// its lowest and highest row (`None` where a ragged opening skips a column).
 struct Opening {
-    columns: Vec<usize>,
+    first_column: usize,
     gap: Vec<Option<(usize, usize)>>,
 }
 
@@ -165,7 +165,8 @@ impl DepthImage {
     fn of(scan: &TriMesh, local: impl Fn(&Point3<f64>) -> Vector3<f64>) -> DepthImage {
         let side = (2.0 * HALF_EXTENT / CELL).round() as usize;
         let mut depth: Vec<Option<f64>> = vec![None; side * side];
-        let cell_of = |x: f64| (x + HALF_EXTENT) / CELL - 0.5;
+        // Cell coordinates: cell (i, j) spans [i, i + 1] × [j, j + 1].
+        let cell_of = |p: &Vector3<f64>| [(p.x + HALF_EXTENT) / CELL, (p.y + HALF_EXTENT) / CELL];
         for t in &scan.triangles {
             let [a, b, c] = t.map(|i| local(&scan.positions[i as usize]));
             let near = |p: &Vector3<f64>| p.x.abs() <= HALF_EXTENT + CELL && p.y.abs() <= HALF_EXTENT + CELL;
@@ -174,38 +175,13 @@ impl DepthImage {
             if !(near(&a) || near(&b) || near(&c)) {
                 continue;
             }
-            // Cell centres inside the triangle, by barycentric coordinates.
-            let (ax, ay, bx, by, cx, cy) = (
-                cell_of(a.x),
-                cell_of(a.y),
-                cell_of(b.x),
-                cell_of(b.y),
-                cell_of(c.x),
-                cell_of(c.y),
-            );
-            let area = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay);
-            if area.abs() < 1e-12 {
-                continue;
-            }
-            let clamp = |x: f64| x.clamp(0.0, (side - 1) as f64);
-            let (x0, x1) = (clamp(ax.min(bx).min(cx).ceil()), clamp(ax.max(bx).max(cx).floor()));
-            let (y0, y1) = (clamp(ay.min(by).min(cy).ceil()), clamp(ay.max(by).max(cy).floor()));
-            for j in y0 as usize..=y1 as usize {
-                for i in x0 as usize..=x1 as usize {
-                    let (px, py) = (i as f64, j as f64);
-                    let wa = ((bx - px) * (cy - py) - (cx - px) * (by - py)) / area;
-                    let wb = ((cx - px) * (ay - py) - (ax - px) * (cy - py)) / area;
-                    let wc = 1.0 - wa - wb;
-                    if wa < -1e-9 || wb < -1e-9 || wc < -1e-9 {
-                        continue;
-                    }
-                    let z = wa * a.z + wb * b.z + wc * c.z;
-                    let d = &mut depth[j * side + i];
-                    if d.is_none_or(|old| z > old) {
-                        *d = Some(z);
-                    }
+            crate::render::covered_pixels([&a, &b, &c].map(cell_of), side, side, |i, j, [wa, wb, wc]| {
+                let z = wa * a.z + wb * b.z + wc * c.z;
+                let d = &mut depth[j * side + i];
+                if d.is_none_or(|old| z > old) {
+                    *d = Some(z);
                 }
-            }
+            });
         }
         DepthImage { side, depth }
     }
@@ -231,16 +207,15 @@ impl DepthImage {
     /// mouth at the template's lips.
     fn mouth_opening(&self) -> Option<Opening> {
         let side = self.side;
-        let mut label = vec![usize::MAX; side * side];
+        let mut visited = vec![false; side * side];
         let mut best: Option<Opening> = None;
-        let mut best_span = 0;
         for seed in 0..side * side {
-            if self.depth[seed].is_some() || label[seed] != usize::MAX {
+            if self.depth[seed].is_some() || visited[seed] {
                 continue;
             }
             // Flood fill of the empty cells, 4-connected.
             let mut cells = vec![seed];
-            label[seed] = seed;
+            visited[seed] = true;
             let mut k = 0;
             let mut enclosed = true;
             while k < cells.len() {
@@ -251,8 +226,8 @@ impl DepthImage {
                     enclosed = false;
                 }
                 let mut visit = |n: usize| {
-                    if self.depth[n].is_none() && label[n] == usize::MAX {
-                        label[n] = seed;
+                    if self.depth[n].is_none() && !visited[n] {
+                        visited[n] = true;
                         cells.push(n);
                     }
                 };
@@ -283,18 +258,14 @@ impl DepthImage {
                 && (HEIGHT[0]..=HEIGHT[1]).contains(&height)
                 && mid.0.abs() <= MAX_OFFSET
                 && mid.1.abs() <= MAX_OFFSET;
-            if mouth_like && i1 - i0 + 1 > best_span {
-                best_span = i1 - i0 + 1;
+            if mouth_like && i1 - i0 + 1 > best.as_ref().map_or(0, |b| b.gap.len()) {
                 let mut gap: Vec<Option<(usize, usize)>> = vec![None; i1 - i0 + 1];
                 for &c in &cells {
                     let (i, j) = (c % side, c / side);
                     let g = &mut gap[i - i0];
                     *g = Some(g.map_or((j, j), |(lo, hi)| (lo.min(j), hi.max(j))));
                 }
-                best = Some(Opening {
-                    columns: (i0..=i1).collect(),
-                    gap,
-                });
+                best = Some(Opening { first_column: i0, gap });
             }
         }
         best

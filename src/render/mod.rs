@@ -96,6 +96,41 @@ pub fn colour_map(t: f64) -> [u8; 3] {
     [c(0), c(1), c(2)]
 }
 
+/// Visits the pixels of a `width` × `height` grid whose centres lie in the
+/// triangle `a b c` (pixel `(x, y)` spans `[x, x + 1] × [y, y + 1]`), with
+/// the centre's barycentric weights of `a`, `b` and `c`. Centres on an edge
+/// (to 1e-9 of a weight) belong to both triangles sharing it, so a surface
+/// leaves no gaps between them. Degenerate and non-finite triangles cover
+/// nothing.
+pub(crate) fn covered_pixels(
+    [a, b, c]: [[f64; 2]; 3],
+    width: usize,
+    height: usize,
+    mut visit: impl FnMut(usize, usize, [f64; 3]),
+) {
+    let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+    if !area.is_finite() || area.abs() < 1e-12 || width == 0 || height == 0 {
+        return;
+    }
+    let (x_lo, x_hi) = (a[0].min(b[0]).min(c[0]), a[0].max(b[0]).max(c[0]));
+    let (y_lo, y_hi) = (a[1].min(b[1]).min(c[1]), a[1].max(b[1]).max(c[1]));
+    if x_hi < 0.0 || y_hi < 0.0 || x_lo > width as f64 || y_lo > height as f64 {
+        return;
+    }
+    let last = |hi: f64, n: usize| (hi.ceil() as usize).min(n - 1);
+    for y in y_lo.floor().max(0.0) as usize..=last(y_hi, height) {
+        for x in x_lo.floor().max(0.0) as usize..=last(x_hi, width) {
+            let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+            let wa = ((b[0] - px) * (c[1] - py) - (b[1] - py) * (c[0] - px)) / area;
+            let wb = ((c[0] - px) * (a[1] - py) - (c[1] - py) * (a[0] - px)) / area;
+            let wc = 1.0 - wa - wb;
+            if wa >= -1e-9 && wb >= -1e-9 && wc >= -1e-9 {
+                visit(x, y, [wa, wb, wc]);
+            }
+        }
+    }
+}
+
 /// Renders `mesh`. Empty or non-finite meshes give the background.
 pub fn render(mesh: &TriMesh, options: &RenderOptions) -> Image {
     let (w, h) = (options.width.max(1), options.height.max(1));
@@ -131,63 +166,43 @@ pub fn render(mesh: &TriMesh, options: &RenderOptions) -> Image {
     for t in &mesh.triangles {
         let [a, b, c] = t.map(|i| i as usize);
         let (pa, pb, pc) = (screen[a], screen[b], screen[c]);
-        let area = (pb.x - pa.x) * (pc.y - pa.y) - (pb.y - pa.y) * (pc.x - pa.x);
-        if area.abs() < 1e-12 {
-            continue;
-        }
-        let x0 = pa.x.min(pb.x).min(pc.x).floor().max(0.0) as usize;
-        let x1 = (pa.x.max(pb.x).max(pc.x).ceil() as isize).min(w as isize - 1);
-        let y0 = pa.y.min(pb.y).min(pc.y).floor().max(0.0) as usize;
-        let y1 = (pa.y.max(pb.y).max(pc.y).ceil() as isize).min(h as isize - 1);
-        if x1 < 0 || y1 < 0 {
-            continue;
-        }
-        for y in y0..=y1 as usize {
-            for x in x0..=x1 as usize {
-                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-                let l0 = ((pb.x - px) * (pc.y - py) - (pb.y - py) * (pc.x - px)) / area;
-                let l1 = ((pc.x - px) * (pa.y - py) - (pc.y - py) * (pa.x - px)) / area;
-                let l2 = 1.0 - l0 - l1;
-                if l0 < 0.0 || l1 < 0.0 || l2 < 0.0 {
-                    continue;
-                }
-                let z = l0 * pa.z + l1 * pb.z + l2 * pc.z;
-                let slot = y * w + x;
-                if z <= depth[slot] {
-                    continue;
-                }
-                depth[slot] = z;
-                let n = (normals[a] * l0 + normals[b] * l1 + normals[c] * l2).normalize();
-                // Two-sided: the back of a surface is lit as its front, a little darker.
-                let facing = n.dot(&light);
-                let shade = 0.25 + 0.75 * facing.abs() * if facing < 0.0 { 0.7 } else { 1.0 };
-                let base = match &options.colouring {
-                    Some(s) => {
-                        let v = l0 * s.values[a] + l1 * s.values[b] + l2 * s.values[c];
-                        if v.is_finite() {
-                            let [lo, hi] = s.range;
-                            let c = colour_map((v - lo) / (hi - lo).max(1e-300));
-                            [c[0] as f64, c[1] as f64, c[2] as f64]
-                        } else {
-                            [150.0, 150.0, 150.0]
-                        }
-                    }
-                    None => match albedo {
-                        Some(col) => {
-                            let k = |i: usize| {
-                                l0 * f64::from(col[a][i]) + l1 * f64::from(col[b][i]) + l2 * f64::from(col[c][i])
-                            };
-                            [k(0), k(1), k(2)]
-                        }
-                        None => [222.0, 200.0, 185.0],
-                    },
-                };
-                let shade = if shade.is_finite() { shade } else { 0.25 };
-                for k in 0..3 {
-                    image.rgb[3 * slot + k] = (base[k] * shade).round().clamp(0.0, 255.0) as u8;
-                }
+        covered_pixels([pa, pb, pc].map(|p| [p.x, p.y]), w, h, |x, y, [l0, l1, l2]| {
+            let z = l0 * pa.z + l1 * pb.z + l2 * pc.z;
+            let slot = y * w + x;
+            if z <= depth[slot] {
+                return;
             }
-        }
+            depth[slot] = z;
+            let n = (normals[a] * l0 + normals[b] * l1 + normals[c] * l2).normalize();
+            // Two-sided: the back of a surface is lit as its front, a little darker.
+            let facing = n.dot(&light);
+            let shade = 0.25 + 0.75 * facing.abs() * if facing < 0.0 { 0.7 } else { 1.0 };
+            let base = match &options.colouring {
+                Some(s) => {
+                    let v = l0 * s.values[a] + l1 * s.values[b] + l2 * s.values[c];
+                    if v.is_finite() {
+                        let [lo, hi] = s.range;
+                        let c = colour_map((v - lo) / (hi - lo).max(1e-300));
+                        [c[0] as f64, c[1] as f64, c[2] as f64]
+                    } else {
+                        [150.0, 150.0, 150.0]
+                    }
+                }
+                None => match albedo {
+                    Some(col) => {
+                        let k = |i: usize| {
+                            l0 * f64::from(col[a][i]) + l1 * f64::from(col[b][i]) + l2 * f64::from(col[c][i])
+                        };
+                        [k(0), k(1), k(2)]
+                    }
+                    None => [222.0, 200.0, 185.0],
+                },
+            };
+            let shade = if shade.is_finite() { shade } else { 0.25 };
+            for k in 0..3 {
+                image.rgb[3 * slot + k] = (base[k] * shade).round().clamp(0.0, 255.0) as u8;
+            }
+        });
     }
     image
 }
@@ -195,6 +210,39 @@ pub fn render(mesh: &TriMesh, options: &RenderOptions) -> Image {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn two_triangles_of_a_square_cover_its_pixels_with_no_gap() {
+        // A 4 x 4 square from (1, 1) on a 10 x 10 grid, split along the
+        // diagonal through the centres of pixels (1, 1) to (4, 4).
+        let [p, q, r, s] = [[1.0, 1.0], [5.0, 1.0], [5.0, 5.0], [1.0, 5.0]];
+        let mut hits = vec![0; 100];
+        for tri in [[p, q, r], [p, r, s]] {
+            covered_pixels(tri, 10, 10, |x, y, w| {
+                hits[y * 10 + x] += 1;
+                assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12 && w.iter().all(|&w| w >= -1e-9));
+                let centre = [0, 1].map(|k| w[0] * tri[0][k] + w[1] * tri[1][k] + w[2] * tri[2][k]);
+                assert!((centre[0] - (x as f64 + 0.5)).abs() < 1e-9 && (centre[1] - (y as f64 + 0.5)).abs() < 1e-9);
+            });
+        }
+        for y in 0..10 {
+            for x in 0..10 {
+                let inside = (1..5).contains(&x) && (1..5).contains(&y);
+                assert_eq!(hits[y * 10 + x] > 0, inside, "pixel ({x}, {y})");
+            }
+        }
+        assert!(
+            (1..5).all(|k| hits[k * 10 + k] == 2),
+            "the shared edge's centres belong to both"
+        );
+        // Clipped to the grid; degenerate and non-finite triangles cover nothing.
+        let mut n = 0;
+        covered_pixels([[-5.0, -5.0], [20.0, -5.0], [-5.0, 20.0]], 4, 4, |_, _, _| n += 1);
+        assert_eq!(n, 16);
+        covered_pixels([[0.0, 0.0], [2.0, 2.0], [4.0, 4.0]], 4, 4, |_, _, _| n += 1);
+        covered_pixels([[0.0, f64::NAN], [4.0, 0.0], [0.0, 4.0]], 4, 4, |_, _, _| n += 1);
+        assert_eq!(n, 16);
+    }
 
     #[test]
     fn a_front_lit_surface_covers_its_silhouette_and_is_brighter_facing_the_light() {
