@@ -57,6 +57,11 @@ TEST(Register, CApiGivesTheSameMeshAsTheRustPath) {
     small.struct_size = 4;  // a caller that knows no field yet gets none
     EXPECT_EQ(mf_registration_get_metrics(raw, &small), MF_OK);
     EXPECT_EQ(small.iod, 0.0);
+    small.struct_size = sizeof small;  // given landmarks: no detection
+    ASSERT_EQ(mf_registration_get_metrics(raw, &small), MF_OK);
+    EXPECT_EQ(small.landmarks_detected, 0);
+    EXPECT_EQ(small.detection_uncertain, 0);
+    EXPECT_TRUE(std::isnan(small.detection_score) && std::isnan(small.detection_face_coverage));
     mf_mesh* tm = nullptr;
     std::size_t nl = 0;
     ASSERT_EQ(mf_template_get_mesh(templ.get(), &tm, &nl), MF_OK);
@@ -179,6 +184,15 @@ TEST(Register, WithoutLandmarks) {
     mf_points_view none{};
     mf_registration* raw = nullptr;
     ASSERT_EQ(mf_register(templ.get(), scan.get(), none, nullptr, &raw), MF_OK);
+    // The metrics say the landmarks were detected, and how surely.
+    mf_registration_metrics m{};
+    m.struct_size = sizeof m;
+    ASSERT_EQ(mf_registration_get_metrics(raw, &m), MF_OK);
+    EXPECT_EQ(m.landmarks_detected, 1);
+    EXPECT_EQ(m.detection_uncertain, 0) << "a whole face, seen from the front";
+    EXPECT_GT(m.detection_face_coverage, 0.8);
+    EXPECT_LE(m.detection_face_coverage, 1.0);
+    EXPECT_GT(m.detection_score, m.detection_runner_up_score);
     mf_mesh* result = nullptr;
     ASSERT_EQ(mf_registration_get_mesh(raw, &result), MF_OK);
     const morphface::Mesh ours(result);

@@ -519,6 +519,32 @@ typedef struct mf_registration_metrics {
   double seconds_correspondences;
   double seconds_factorisation;
   double seconds_solves;
+  /**
+   * 1 when the scan's landmarks were detected (registration without
+   * landmarks; the `detection_*` fields below), 0 when they were given.
+   */
+  int32_t landmarks_detected;
+  /**
+   * 1 when the detection's pose and landmarks are no more than a guess:
+   * the scan shows too little of the face (`detection_face_coverage`
+   * under 0.27), or part of it only and a second pose fits it nearly as
+   * well. The registration is then unreliable; annotated landmarks pin it.
+   * 0 otherwise, and without a detection.
+   */
+  int32_t detection_uncertain;
+  /**
+   * The detection's pose score (the scan's share on the template, in
+   * [0, 1]) and that of the best pose at least an IOD from it; NaN
+   * without a detection.
+   */
+  double detection_score;
+  double detection_runner_up_score;
+  /**
+   * The share of the face (the template within an IOD of its nose tip)
+   * that the scan shows at the detected pose, in [0, 1]; NaN without a
+   * detection.
+   */
+  double detection_face_coverage;
 } mf_registration_metrics;
 
 /**

@@ -91,6 +91,24 @@ pub struct mf_registration_metrics {
     pub seconds_correspondences: f64,
     pub seconds_factorisation: f64,
     pub seconds_solves: f64,
+    /// 1 when the scan's landmarks were detected (registration without
+    /// landmarks; the `detection_*` fields below), 0 when they were given.
+    pub landmarks_detected: i32,
+    /// 1 when the detection's pose and landmarks are no more than a guess:
+    /// the scan shows too little of the face (`detection_face_coverage`
+    /// under 0.27), or part of it only and a second pose fits it nearly as
+    /// well. The registration is then unreliable; annotated landmarks pin it.
+    /// 0 otherwise, and without a detection.
+    pub detection_uncertain: i32,
+    /// The detection's pose score (the scan's share on the template, in
+    /// [0, 1]) and that of the best pose at least an IOD from it; NaN
+    /// without a detection.
+    pub detection_score: f64,
+    pub detection_runner_up_score: f64,
+    /// The share of the face (the template within an IOD of its nose tip)
+    /// that the scan shows at the detected pose, in [0, 1]; NaN without a
+    /// detection.
+    pub detection_face_coverage: f64,
 }
 
 impl From<&Registration> for mf_registration_metrics {
@@ -111,6 +129,11 @@ impl From<&Registration> for mf_registration_metrics {
             seconds_correspondences: r.timings.correspondences,
             seconds_factorisation: r.timings.factorisation,
             seconds_solves: r.timings.solves,
+            landmarks_detected: r.detection.is_some() as i32,
+            detection_uncertain: r.detection.as_ref().is_some_and(|d| d.uncertain) as i32,
+            detection_score: r.detection.as_ref().map_or(f64::NAN, |d| d.score),
+            detection_runner_up_score: r.detection.as_ref().map_or(f64::NAN, |d| d.runner_up_score),
+            detection_face_coverage: r.detection.as_ref().map_or(f64::NAN, |d| d.face_coverage),
         }
     }
 }

@@ -102,6 +102,17 @@ pub struct DetectionOptions {
     /// 5 mm) 0.35. Every other scan covers 0.29 or more (p06, 1.1 mm off, at
     /// 0.293), the real scans 0.90-0.94.
     pub uncertain_coverage: f64,
+    /// A detection is also `uncertain` when the face coverage is below
+    /// `uncertain_margin_coverage` and the best pose an IOD away
+    /// ([`Detection::runner_up_score`]) scores within `uncertain_margin` of
+    /// the best: a partial scan that fits nearly as well in a second pose
+    /// ([`Detection::ambiguous_pose`]). On facebench's any-pose suite and
+    /// its seeds + 7000 and + 9000 (48 scans), that adds three scans from
+    /// behind that cover 0.30-0.40 and register 3.4-10.6 mm off (margins
+    /// 0.068-0.105: p04, p15 and k08, a face turned 155° away). The scans
+    /// registered within 1.5 mm with margins under 0.11 cover 0.90 or more.
+    pub uncertain_margin: f64,
+    pub uncertain_margin_coverage: f64,
     /// The prior fit's robust scale narrows to `prior_fit.robust_scale[1]`,
     /// and narrows further in front of the face by
     /// `prior_fit.front_robust_factor`, only when the template at the
@@ -192,6 +203,8 @@ impl Default for DetectionOptions {
             shown_distance_iod: 0.08,
             landmark_weight: 0.1,
             uncertain_coverage: 0.27,
+            uncertain_margin: 0.11,
+            uncertain_margin_coverage: 0.5,
             tight_robust_coverage: 0.4,
             scan_resolution: Some(0.6),
             prior_fit: PriorFitOptions {
@@ -241,10 +254,13 @@ pub struct Detection {
     /// of the back or top of a head, whose pose and landmarks are guesses
     /// (the per-landmark `confidence` includes it).
     pub face_coverage: f64,
-    /// The face coverage is below [`DetectionOptions::uncertain_coverage`]:
-    /// the scan shows too little of the face for its pose and landmarks to
-    /// be more than a guess (the registration still runs; callers should
-    /// treat its result as such).
+    /// The scan shows part of the face only, and a second pose an IOD away
+    /// fits it nearly as well ([`DetectionOptions::uncertain_margin`]).
+    pub ambiguous_pose: bool,
+    /// The face coverage is below [`DetectionOptions::uncertain_coverage`],
+    /// or the pose is ambiguous: the pose and landmarks are no more than a
+    /// guess (the registration still runs; callers should treat its result
+    /// as such).
     pub uncertain: bool,
     /// Starts searched.
     pub starts: usize,
@@ -460,6 +476,8 @@ pub fn detect_landmarks(
             ("shown_distance_iod", options.shown_distance_iod),
             ("landmark_weight", options.landmark_weight),
             ("uncertain_coverage", options.uncertain_coverage),
+            ("uncertain_margin", options.uncertain_margin),
+            ("uncertain_margin_coverage", options.uncertain_margin_coverage),
             ("tight_robust_coverage", options.tight_robust_coverage),
         ],
     )
@@ -815,6 +833,7 @@ pub fn detect_landmarks(
             }
         }
     }
+    let ambiguous_pose = is_ambiguous_pose(options, face_coverage, best.score, runner_up);
     Ok(Detection {
         landmarks,
         fitted_landmarks: fitted,
@@ -826,12 +845,20 @@ pub fn detect_landmarks(
         score: best.score,
         runner_up_score: runner_up,
         face_coverage,
-        uncertain: face_coverage < options.uncertain_coverage,
+        ambiguous_pose,
+        uncertain: face_coverage < options.uncertain_coverage || ambiguous_pose,
         starts,
         prior_fitted: prior.is_some(),
         lips_from_mouth_opening: lips_read,
         seconds: t_start.elapsed().as_secs_f64(),
     })
+}
+
+/// Whether a scan showing `face_coverage` of the face fits a second pose
+/// (`runner_up` against `score`) nearly as well as the best
+/// ([`DetectionOptions::uncertain_margin`]).
+fn is_ambiguous_pose(options: &DetectionOptions, face_coverage: f64, score: f64, runner_up: f64) -> bool {
+    face_coverage < options.uncertain_margin_coverage && score - runner_up < options.uncertain_margin
 }
 
 /// The share of `points` within `distance` of the scan.
@@ -841,4 +868,22 @@ fn coverage(scan: &SurfaceIndex, points: impl ExactSizeIterator<Item = Point3<f6
         .filter(|p| scan.closest_point_within(p, distance).is_some())
         .count();
     shown as f64 / n.max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_close_second_pose_is_ambiguous_only_on_a_partial_scan() {
+        let o = DetectionOptions::default();
+        // facebench scans seen from behind (coverage, score, runner-up): a
+        // face turned 155° away, 10.6 mm off, and one 5.1 mm off.
+        assert!(is_ambiguous_pose(&o, 0.396, 0.498, 0.419));
+        assert!(is_ambiguous_pose(&o, 0.351, 0.569, 0.501));
+        // A whole face with a close second pose, registered 0.8 mm off.
+        assert!(!is_ambiguous_pose(&o, 0.935, 0.554, 0.463));
+        // A partial scan whose best pose stands out, 1.7 mm off.
+        assert!(!is_ambiguous_pose(&o, 0.461, 0.759, 0.371));
+    }
 }

@@ -196,9 +196,17 @@ pub(crate) enum Output {
 /// for its pose and landmarks to be more than a guess.
 pub(crate) fn warn_if_uncertain(d: &morphface::register::detect::Detection, scan: &std::path::Path) {
     if d.uncertain {
+        let why = if d.ambiguous_pose {
+            format!(
+                ", and a second pose fits it nearly as well (score {:.3} against {:.3})",
+                d.runner_up_score, d.score
+            )
+        } else {
+            String::new()
+        };
         eprintln!(
-            "warning: {} shows {:.0} % of the face (a scan of the back or top of a head?): its pose and landmarks \
-             are guesses; annotated landmarks would pin them",
+            "warning: {} shows {:.0} % of the face (a scan of the back or top of a head?){why}: its pose and \
+             landmarks are guesses; annotated landmarks would pin them",
             scan.display(),
             100.0 * d.face_coverage
         );
