@@ -783,8 +783,10 @@ impl<'a> PriorFitBasis<'a> {
             // points: only PᵀP changes from one iteration to the next.
             let point_weight = options.point_weight;
             let inv = t.inverse();
-            let accepted = corr.iter().filter(|c| c.status == Status::Accepted).count();
-            let mut p = Vec::with_capacity(accepted * k);
+            let accepted_rows: Vec<usize> = (0..corr.len())
+                .filter(|&row| corr[row].status == Status::Accepted)
+                .collect();
+            let accepted = accepted_rows.len();
             let mut w_res = vec![nalgebra::Vector3::<f64>::zeros(); sample.len()];
             for (row, c) in corr.iter().enumerate() {
                 let v = sample[row];
@@ -797,16 +799,23 @@ impl<'a> PriorFitBasis<'a> {
                 let to_target = inv.apply(&c.target) - prior.mean[v];
                 w_res[row] +=
                     n * (c.weight * n.dot(&to_target)) + (here + (to_target - here) * c.weight) * point_weight;
-                let sw = c.weight.sqrt();
-                let (bx, by, bz) = level.block(row, k);
-                let (nx, ny, nz) = (sw * n.x, sw * n.y, sw * n.z);
-                p.extend(
-                    bx.iter()
-                        .zip(by)
-                        .zip(bz)
-                        .map(|((x, y), z)| (nx * x + ny * y + nz * z) as f32),
-                );
             }
+            // P's rows in parallel: serial, they were a tenth of the fit.
+            let mut p = vec![0f32; accepted * k];
+            crate::parallel::install(|| {
+                use rayon::prelude::*;
+                p.par_chunks_mut(k.max(1))
+                    .zip(&accepted_rows)
+                    .with_min_len(64)
+                    .for_each(|(out, &row)| {
+                        let c = &corr[row];
+                        let n = inv.apply_vector(&c.normal) * c.weight.sqrt();
+                        let (bx, by, bz) = level.block(row, k);
+                        for (o, ((x, y), z)) in out.iter_mut().zip(bx.iter().zip(by).zip(bz)) {
+                            *o = (n.x * x + n.y * y + n.z * z) as f32;
+                        }
+                    })
+            });
             for ((v, q), _) in lm_pairs.iter().zip(&lm_active).filter(|(_, a)| **a) {
                 w_res[slot[v]] += (inv.apply(q) - prior.mean[*v]) * lm_weight;
             }
