@@ -306,3 +306,94 @@ fn an_open_mouth_bounds_the_inner_lips() {
         "{sum_with:.2} against {sum_without:.2} mm"
     );
 }
+
+/// A prior fit started a few degrees off, as the detection's search may
+/// leave it (one view, 8° of pitch): the full fit turns the face right,
+/// but its softening shape has meanwhile followed the wrong pose. A short
+/// stiff fit first (`PriorFitOptions::pose_iterations`, the detection's
+/// default) finds the pose before the shape softens (here 0.80-0.91 mm ->
+/// 0.68-0.77 over the visible vertices).
+#[test]
+fn a_stiff_first_fit_recovers_from_a_start_off_in_pitch() {
+    use morphface::model::prior::{FitTarget, fit_prior};
+    use morphface::rigid::{Similarity, umeyama};
+    use nalgebra::Rotation3;
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let tpos = &template.mesh.positions;
+    let nose = tpos[template.landmarks[morphface::face::NOSE_TIP] as usize];
+    let ears: Vec<usize> = (0..tpos.len())
+        .filter(|&v| tpos[v].x.abs() > 6.5 && tpos[v].z < 4.0 && (-3.0..5.0).contains(&tpos[v].y))
+        .collect();
+    let model = common::ict_model();
+    for (seed, expression) in [
+        (21, Expression::Surprise),
+        (22, Expression::Neutral),
+        (23, Expression::Happy),
+    ] {
+        let s = simulate(
+            &model,
+            &ScanSpec {
+                identity: morphface::synth::seeded_identity(seed, 100),
+                expression,
+                rotation_deg: [0.0, 18.0, 0.0],
+                translation_mm: [0.0, 0.0, 700.0],
+                unit: Unit::Millimetres,
+                views_deg: vec![0.0],
+                detail_mm: 1.5,
+                seed,
+                ..Default::default()
+            },
+        );
+        let truth_pose = umeyama(tpos, &s.truth, None, true).unwrap();
+        // 8° of pitch about the nose tip, in the template's frame.
+        let pitch = Rotation3::from_axis_angle(&Vector3::x_axis(), 8f64.to_radians());
+        let about_nose = Similarity {
+            scale: 1.0,
+            rotation: pitch,
+            translation: nose.coords - pitch * nose.coords,
+        };
+        let start = truth_pose.then_after(&about_nose);
+        let surface = morphface::spatial::SurfaceIndex::new(&s.scan).unwrap();
+        let edges = morphface::mesh::topology::Edges::new(&template.mesh);
+        let edge = morphface::mesh::geometry::mean_edge_length(&template.mesh, &edges) * truth_pose.scale;
+        let nan = vec![Point3::new(f64::NAN, f64::NAN, f64::NAN); template.landmarks.len()];
+        let target = FitTarget {
+            scan: &surface,
+            landmarks: &nan,
+            curves: &[],
+            edge,
+        };
+        let error = |pose_iterations: usize| {
+            let options = morphface::model::prior::PriorFitOptions {
+                pose_iterations,
+                ..DetectionOptions::default().prior_fit
+            };
+            let fit = fit_prior(
+                &prior,
+                &template.mesh.triangles,
+                &template.landmarks,
+                &target,
+                &start,
+                &options,
+            );
+            let mean = |vs: &mut dyn Iterator<Item = usize>| {
+                let e: Vec<f64> = vs
+                    .filter(|&v| s.visible[v])
+                    .map(|v| (fit.positions[v] - s.truth[v]).norm())
+                    .collect();
+                e.iter().sum::<f64>() / e.len().max(1) as f64
+            };
+            (mean(&mut (0..tpos.len())), mean(&mut ears.iter().copied()))
+        };
+        let (plain, stiff_first) = (error(0), error(DetectionOptions::default().prior_fit.pose_iterations));
+        println!(
+            "seed {seed}: visible {:.2} -> {:.2} mm, ears {:.2} -> {:.2} mm",
+            plain.0, stiff_first.0, plain.1, stiff_first.1
+        );
+        assert!(
+            stiff_first.0 < plain.0 - 0.03,
+            "seed {seed}: {plain:?} -> {stiff_first:?}"
+        );
+    }
+}

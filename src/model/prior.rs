@@ -353,6 +353,15 @@ pub struct PriorFitOptions {
     /// held-out 0.965 / 0.967. Lower still (0.01) sends scans that show
     /// little of the face astray.
     pub point_weight: f64,
+    /// Iterations of a first, stiff fit (coarse sample, the prior's weight
+    /// held at its start, `noise_iod[0]`) whose pose the fit then starts
+    /// from, with the shape back at the mean; 0: none. A start several
+    /// degrees off is turned right by the full fit, whose shape softens as
+    /// it goes, but what the scan shows only at a grazing angle (the ears)
+    /// stays where the wrong pose first put it. The registration's fit,
+    /// placed by landmarks, has none; the detection's, placed by its search,
+    /// 20 ([`crate::register::DetectionOptions::prior_fit`]).
+    pub pose_iterations: usize,
 }
 
 impl Default for PriorFitOptions {
@@ -376,6 +385,7 @@ impl Default for PriorFitOptions {
             landmark_noise_iod: 0.04,
             point_to_plane_pose: true,
             point_weight: 0.03,
+            pose_iterations: 0,
         }
     }
 }
@@ -649,11 +659,28 @@ impl<'a> PriorFitBasis<'a> {
 
     /// Fits the prior to `target` from `initial` (the prior's frame onto the scan's).
     pub(crate) fn fit(&self, target: &FitTarget, initial: &Similarity) -> PriorFit {
+        let n = self.options.pose_iterations;
+        if n == 0 {
+            return self.fit_scheduled(target, initial, &self.options);
+        }
+        let stiff = PriorFitOptions {
+            iterations: n,
+            coarse_iterations: n,
+            noise_iod: [self.options.noise_iod[0]; 2],
+            expression_noise_iod: self.options.expression_noise_iod.map(|e| [e[0]; 2]),
+            ..self.options.clone()
+        };
+        let pose = self.fit_scheduled(target, initial, &stiff).similarity;
+        self.fit_scheduled(target, &pose, &self.options)
+    }
+
+    /// The fit with `options`' schedule (iterations and weights); the
+    /// basis (samples, detail) is the one built from `self.options`.
+    fn fit_scheduled(&self, target: &FitTarget, initial: &Similarity, options: &PriorFitOptions) -> PriorFit {
         let (scan, edge) = (target.scan, target.edge);
         let PriorFitBasis {
             prior,
             triangles,
-            ref options,
             ref coarse,
             ref fine,
             iod_template,

@@ -214,6 +214,7 @@ impl Default for DetectionOptions {
                 expression_noise_iod: Some([0.04, 0.025]),
                 robust_scale: [1.0, 0.6],
                 front_robust_factor: 0.75,
+                pose_iterations: 20,
                 ..PriorFitOptions::default()
             },
             lips_from_mouth_opening: true,
