@@ -107,8 +107,8 @@ pub struct DetectionOptions {
     /// ([`Detection::runner_up_score`]) scores within `uncertain_margin` of
     /// the best: a partial scan that fits nearly as well in a second pose
     /// ([`Detection::ambiguous_pose`]). On facebench's any-pose suite and
-    /// its seeds + 7000 and + 9000 (48 scans), that adds three scans from
-    /// behind that cover 0.30-0.40 and register 3.4-10.6 mm off (margins
+    /// its seeds + 7000 and + 9000 (48 scans), that adds scans from behind
+    /// that cover 0.28-0.40 and register 2.8-10.6 mm off (margins
     /// 0.068-0.105: p04, p15 and k08, a face turned 155° away). The scans
     /// registered within 1.5 mm with margins under 0.11 cover 0.90 or more.
     pub uncertain_margin: f64,
