@@ -660,23 +660,45 @@ impl<'a> PriorFitBasis<'a> {
     /// Fits the prior to `target` from `initial` (the prior's frame onto the scan's).
     pub(crate) fn fit(&self, target: &FitTarget, initial: &Similarity) -> PriorFit {
         let n = self.options.pose_iterations;
-        if n == 0 {
-            return self.fit_scheduled(target, initial, &self.options);
-        }
-        let stiff = PriorFitOptions {
-            iterations: n,
-            coarse_iterations: n,
-            noise_iod: [self.options.noise_iod[0]; 2],
-            expression_noise_iod: self.options.expression_noise_iod.map(|e| [e[0]; 2]),
-            ..self.options.clone()
+        let start = if n == 0 {
+            *initial
+        } else {
+            // Only its pose is kept: the shape starts again from the mean.
+            let stiff = PriorFitOptions {
+                iterations: n,
+                coarse_iterations: n,
+                noise_iod: [self.options.noise_iod[0]; 2],
+                expression_noise_iod: self.options.expression_noise_iod.map(|e| [e[0]; 2]),
+                ..self.options.clone()
+            };
+            self.fit_scheduled(target, initial, &stiff).pose
         };
-        let pose = self.fit_scheduled(target, initial, &stiff).similarity;
-        self.fit_scheduled(target, &pose, &self.options)
+        let Solved {
+            x,
+            pose,
+            landmark_trust,
+        } = self.fit_scheduled(target, &start, &self.options);
+        let Columns {
+            kid,
+            kex,
+            with_size,
+            size_col,
+            ..
+        } = self.columns;
+        let inst = self.instance(&x);
+        PriorFit {
+            identity: x.as_slice()[..kid].to_vec(),
+            expression: x.as_slice()[kid..kid + kex].to_vec(),
+            size_change: if with_size { x[size_col] } else { 0.0 },
+            similarity: pose,
+            positions: inst.iter().map(|p| pose.apply(p)).collect(),
+            landmark_trust,
+        }
     }
 
     /// The fit with `options`' schedule (iterations and weights); the
     /// basis (samples, detail) is the one built from `self.options`.
-    fn fit_scheduled(&self, target: &FitTarget, initial: &Similarity, options: &PriorFitOptions) -> PriorFit {
+    fn fit_scheduled(&self, target: &FitTarget, initial: &Similarity, options: &PriorFitOptions) -> Solved {
         let (scan, edge) = (target.scan, target.edge);
         let PriorFitBasis {
             prior,
@@ -684,16 +706,7 @@ impl<'a> PriorFitBasis<'a> {
             ref coarse,
             ref fine,
             iod_template,
-            columns:
-                Columns {
-                    kid,
-                    kex,
-                    with_size,
-                    size_col,
-                    det0,
-                    k,
-                    ..
-                },
+            columns: Columns { kid, kex, det0, k, .. },
             ..
         } = *self;
         debug_assert!(
@@ -933,16 +946,20 @@ impl<'a> PriorFitBasis<'a> {
             previous = Some(corr);
             solved_displacement = Some(moved);
         }
-        let inst = self.instance(&x);
-        PriorFit {
-            identity: x.as_slice()[..kid].to_vec(),
-            expression: x.as_slice()[kid..kid + kex].to_vec(),
-            size_change: if with_size { x[size_col] } else { 0.0 },
-            similarity: t,
-            positions: inst.iter().map(|p| t.apply(p)).collect(),
+        Solved {
+            x,
+            pose: t,
             landmark_trust,
         }
     }
+}
+
+/// What [`PriorFitBasis::fit_scheduled`] ends with: the unknowns (B's
+/// columns), the pose and [`PriorFit::landmark_trust`].
+struct Solved {
+    x: DVector<f64>,
+    pose: Similarity,
+    landmark_trust: f64,
 }
 
 /// One Gauss-Newton step of the rigid part of `t` (prior frame to scan):
