@@ -376,21 +376,26 @@ impl TemplateSurface {
         scale_bounds: Option<(f64, f64)>,
     ) -> Similarity {
         let template = self.index.points();
+        // Each point's last nearest vertex: the pose moves little from one
+        // iteration to the next, and a query within its distance prunes
+        // most of the tree (the search's queries are most of its time).
+        let mut last: Vec<Option<u32>> = vec![None; scan.points.len()];
         for it in 0..iterations {
             let limit = geometric([far, near], progress(it, iterations));
             let moved: Vec<Point3<f64>> = scan.points.iter().map(|p| q.apply(p)).collect();
             // Unknowns: rotation (small angles), translation and a relative
             // scale change about the pairs' centre, lengths in `near` units so
             // that the system is equally well scaled in any unit.
-            let pairs: Vec<(usize, u32)> = moved
-                .iter()
-                .zip(&scan.normals)
-                .enumerate()
-                .filter_map(|(i, (p, m))| {
-                    let (j, _) = self.index.nearest_within(p, limit)?;
-                    (q.apply_vector(m).dot(&self.normals[j as usize]).abs() >= 0.5).then_some((i, j))
-                })
-                .collect();
+            let mut pairs: Vec<(usize, u32)> = Vec::with_capacity(moved.len());
+            for (i, (p, m)) in moved.iter().zip(&scan.normals).enumerate() {
+                let radius = last[i].map_or(limit, |j| limit.min((p - template[j as usize]).norm() * (1.0 + 1e-9)));
+                last[i] = self.index.nearest_within(p, radius).map(|(j, _)| j);
+                if let Some(j) = last[i] {
+                    if q.apply_vector(m).dot(&self.normals[j as usize]).abs() >= 0.5 {
+                        pairs.push((i, j));
+                    }
+                }
+            }
             if pairs.len() < 12 {
                 break;
             }
