@@ -397,3 +397,44 @@ fn a_stiff_first_fit_recovers_from_a_start_off_in_pitch() {
         );
     }
 }
+
+/// Cutting the starts to a quarter halfway through the search's coarse
+/// stage finds the pose that carrying all of them on finds; a share of 0 is
+/// refused.
+#[test]
+fn a_quarter_of_the_starts_finds_the_pose_all_of_them_find() {
+    let template = Template::default_ict().unwrap();
+    let prior = ShapePrior::default_ict().unwrap();
+    let nose = template.landmarks[morphface::face::NOSE_TIP] as usize;
+    for (seed, rotation, unit) in [
+        (31, [120.0, -40.0, 75.0], Unit::Millimetres),
+        (32, [-30.0, 160.0, -20.0], Unit::Metres),
+    ] {
+        let s = scan(seed, rotation, unit, Expression::Neutral);
+        let all = DetectionOptions {
+            coarse_halfway_kept: 1.0,
+            ..DetectionOptions::default()
+        };
+        let a = detect_landmarks(&template, Some(&prior), &s.scan, &all).unwrap();
+        let q = detect_landmarks(&template, Some(&prior), &s.scan, &DetectionOptions::default()).unwrap();
+        let iod = 63.0 * unit.per_mm();
+        let apart = (a.face[nose] - q.face[nose]).norm() / iod;
+        let turn = morphface::rigid::rotation_angle_deg(&(a.pose.rotation * q.pose.rotation.inverse()));
+        println!("seed {seed}: nose tips {apart:.4} IOD apart, poses {turn:.2}° apart");
+        assert!(apart < 0.02 && turn < 1.0, "seed {seed}: {apart:.4} IOD, {turn:.2}°");
+        assert!(
+            (a.face[nose] - s.truth[nose]).norm() / iod < 0.1,
+            "seed {seed}: both far from the truth"
+        );
+    }
+    let s = scan(31, [0.0; 3], Unit::Millimetres, Expression::Neutral);
+    let none = DetectionOptions {
+        coarse_halfway_kept: 0.0,
+        ..DetectionOptions::default()
+    };
+    let e = detect_landmarks(&template, Some(&prior), &s.scan, &none).unwrap_err();
+    assert!(
+        matches!(&e, RegisterError::Invalid(m) if m.contains("coarse_halfway_kept")),
+        "{e}"
+    );
+}

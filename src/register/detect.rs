@@ -53,6 +53,17 @@ pub struct DetectionOptions {
     pub coarse_points: usize,
     pub coarse_iterations: usize,
     pub coarse_kept: usize,
+    /// The share of the starts (at least `coarse_kept`) that go on after
+    /// the first half of the coarse iterations (rounded down), the best
+    /// scoring there; 1: all. Most starts are hopeless from their first
+    /// steps, and the first steps are the costly ones (no nearby answer
+    /// bounds the query yet). facebench without landmarks: a quarter leaves
+    /// dev, any pose and their seeds + 7000 and + 9000 as they were, but
+    /// for p12 (3.50 -> 3.48 mm) and two gross failures (k10 and k08 at
+    /// seeds + 9000, 59 -> 30 and 10.6 -> 11.6 mm, both flagged
+    /// uncertain), in about 0.1 s less; a tenth sends p10 astray (6.0 ->
+    /// 27.6 mm; docs/tuning.md).
+    pub coarse_halfway_kept: f64,
     pub search_points: usize,
     pub search_iterations: usize,
     /// The best this many distinct poses are refined further, with scale,
@@ -189,6 +200,7 @@ impl Default for DetectionOptions {
             coarse_points: 150,
             coarse_iterations: 4,
             coarse_kept: 96,
+            coarse_halfway_kept: 0.25,
             search_points: 400,
             search_iterations: 8,
             refine_candidates: 8,
@@ -368,8 +380,23 @@ impl TemplateSurface {
     /// when they are given.
     fn refine(
         &self,
+        q: Similarity,
+        scan: &ScanPoints,
+        iterations: usize,
+        far: f64,
+        near: f64,
+        scale_bounds: Option<(f64, f64)>,
+    ) -> Similarity {
+        self.refine_steps(q, scan, 0..iterations, iterations, far, near, scale_bounds)
+    }
+
+    /// Iterations `steps` of [`refine`](Self::refine)'s `iterations`.
+    #[allow(clippy::too_many_arguments)]
+    fn refine_steps(
+        &self,
         mut q: Similarity,
         scan: &ScanPoints,
+        steps: std::ops::Range<usize>,
         iterations: usize,
         far: f64,
         near: f64,
@@ -380,7 +407,7 @@ impl TemplateSurface {
         // iteration to the next, and a query within its distance prunes
         // most of the tree (the search's queries are most of its time).
         let mut last: Vec<Option<u32>> = vec![None; scan.points.len()];
-        for it in 0..iterations {
+        for it in steps {
             let limit = geometric([far, near], progress(it, iterations));
             let moved: Vec<Point3<f64>> = scan.points.iter().map(|p| q.apply(p)).collect();
             // Unknowns: rotation (small angles), translation and a relative
@@ -485,6 +512,7 @@ pub fn detect_landmarks(
             ("uncertain_margin", options.uncertain_margin),
             ("uncertain_margin_coverage", options.uncertain_margin_coverage),
             ("tight_robust_coverage", options.tight_robust_coverage),
+            ("coarse_halfway_kept", options.coarse_halfway_kept),
         ],
     )
     .map_err(RegisterError::Invalid)?;
@@ -619,13 +647,26 @@ pub fn detect_landmarks(
             .collect();
         // Coarse to fine: every start a few iterations on a sparse sample
         // (most starts are far off, and far queries are the costly ones),
-        // the best of them more on a denser one.
-        let run = |starts: &[Similarity], scan: &ScanPoints, iterations: usize| -> Vec<Candidate> {
+        // the best of them more on a denser one. Steps `steps` of an ICP of
+        // `iterations`, each start scored at the end.
+        let run_steps = |starts: &[Similarity],
+                         scan: &ScanPoints,
+                         steps: std::ops::Range<usize>,
+                         iterations: usize|
+         -> Vec<Candidate> {
             let mut c: Vec<Candidate> = crate::parallel::install(|| {
                 starts
                     .par_iter()
                     .map(|start| {
-                        let pose = surface.refine(*start, scan, iterations, 0.5 * iod_t, 0.1 * iod_t, None);
+                        let pose = surface.refine_steps(
+                            *start,
+                            scan,
+                            steps.clone(),
+                            iterations,
+                            0.5 * iod_t,
+                            0.1 * iod_t,
+                            None,
+                        );
                         let score = surface.score(&pose, scan, tolerance);
                         Candidate {
                             pose,
@@ -638,9 +679,14 @@ pub fn detect_landmarks(
             c.sort_by(|a, b| b.score.total_cmp(&a.score));
             c
         };
-        let coarse = run(&starts, &coarse_scan, options.coarse_iterations);
+        let n = options.coarse_iterations;
+        let halfway = run_steps(&starts, &coarse_scan, 0..n / 2, n);
+        let going_on = ((starts.len() as f64 * options.coarse_halfway_kept).ceil() as usize).max(options.coarse_kept);
+        let going_on: Vec<Similarity> = halfway.iter().take(going_on).map(|c| c.pose).collect();
+        let coarse = run_steps(&going_on, &coarse_scan, n / 2..n, n);
         let kept: Vec<Similarity> = coarse.iter().take(options.coarse_kept).map(|c| c.pose).collect();
-        let candidates = run(&kept, &search_scan, options.search_iterations);
+        let m = options.search_iterations;
+        let candidates = run_steps(&kept, &search_scan, 0..m, m);
         // The best distinct poses (a start converging onto another's pose adds nothing).
         let iod_scan = iod_t * scale_guess;
         let mut distinct: Vec<Candidate> = Vec::new();
