@@ -403,9 +403,9 @@ impl TemplateSurface {
         scale_bounds: Option<(f64, f64)>,
     ) -> Similarity {
         let template = self.index.points();
-        // Each point's last nearest vertex: the pose moves little from one
-        // iteration to the next, and a query within its distance prunes
-        // most of the tree (the search's queries are most of its time).
+        // Each point's last nearest vertex, the next query's hint: the pose
+        // moves little from one iteration to the next (the search's queries
+        // are most of its time).
         let mut last: Vec<Option<u32>> = vec![None; scan.points.len()];
         for it in steps {
             let limit = geometric([far, near], progress(it, iterations));
@@ -415,8 +415,11 @@ impl TemplateSurface {
             // that the system is equally well scaled in any unit.
             let mut pairs: Vec<(usize, u32)> = Vec::with_capacity(moved.len());
             for (i, (p, m)) in moved.iter().zip(&scan.normals).enumerate() {
-                let radius = last[i].map_or(limit, |j| limit.min((p - template[j as usize]).norm() * (1.0 + 1e-9)));
-                last[i] = self.index.nearest_within(p, radius).map(|(j, _)| j);
+                last[i] = match last[i] {
+                    Some(hint) => self.index.nearest_within_hinted(p, limit, hint),
+                    None => self.index.nearest_within(p, limit),
+                }
+                .map(|(j, _)| j);
                 if let Some(j) = last[i] {
                     if q.apply_vector(m).dot(&self.normals[j as usize]).abs() >= 0.5 {
                         pairs.push((i, j));

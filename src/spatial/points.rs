@@ -66,6 +66,19 @@ impl PointIndex {
             .map(|n| (n.item, n.distance.sqrt()))
     }
 
+    /// Like [`nearest_within`](Self::nearest_within), seeded with an index
+    /// that is probably close (the previous iteration's answer): its
+    /// distance bounds the ball, which prunes most of the tree. The answer
+    /// is the same as without the hint (up to equidistant points).
+    pub fn nearest_within_hinted(&self, q: &Point3<f64>, max_distance: f64, hint: u32) -> Option<(u32, f64)> {
+        let Some(h) = self.points.get(hint as usize) else {
+            return self.nearest_within(q, max_distance);
+        };
+        // A hair above the hint's own distance, so rounding cannot prune the hint itself.
+        let bound = (q - h).norm() * (1.0 + 1e-9);
+        self.nearest_within(q, max_distance.min(bound))
+    }
+
     /// The `k` nearest points, closest first: (index, distance).
     pub fn k_nearest(&self, q: &Point3<f64>, k: usize) -> Vec<(u32, f64)> {
         let Some(k) = std::num::NonZeroUsize::new(k.min(self.points.len())) else {
@@ -144,6 +157,30 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_hint_changes_no_answer() {
+        let pts: Vec<Point3<f64>> = (0..500)
+            .map(|i| Point3::new((i as f64 * 0.37).sin() * 3.0, (i as f64 * 0.11).cos(), i as f64 * 0.01))
+            .collect();
+        let index = PointIndex::new(&pts).unwrap();
+        for j in 0..200 {
+            let q = Point3::new((j as f64 * 0.7).cos() * 3.0, (j as f64 * 0.3).sin(), j as f64 * 0.05);
+            for limit in [0.05, 0.5, 5.0] {
+                let plain = index.nearest_within(&q, limit);
+                // Hints near and far, on the answer itself, and out of range.
+                for hint in [plain.map_or(0, |(i, _)| i), (j * 7) % 500, 499, u32::MAX] {
+                    assert_eq!(
+                        index.nearest_within_hinted(&q, limit, hint),
+                        plain,
+                        "query {j}, limit {limit}, hint {hint}"
+                    );
+                }
+            }
+        }
+        // A query on an indexed point, hinted with it: distance 0 is kept.
+        assert_eq!(index.nearest_within_hinted(&pts[17], 1.0, 17), Some((17, 0.0)));
+    }
 
     #[test]
     fn nearest_matches_brute_force() {
