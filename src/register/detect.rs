@@ -342,24 +342,50 @@ struct TemplateSurface {
     normals: Vec<Vector3<f64>>,
 }
 
+/// Each scan point's nearest template vertex at the last ICP step (`None`:
+/// none within that step's reach, or no step yet): the next query's hint.
+/// The pose moves little from one step to the next, and the hint's distance
+/// bounds the query's ball (the search's queries are most of its time).
+type Hints = Vec<Option<u32>>;
+
+/// A pose hypothesis with its ICP's [`Hints`] on the sample it was refined on.
+struct Refined {
+    pose: Similarity,
+    hints: Hints,
+}
+
 impl TemplateSurface {
     /// The distance of scan point `p` (normal `m`) to the template under
     /// pose `q` (scan to template frame), when it lies on it: within
     /// `tolerance` and with normals that agree in either orientation (the
     /// scan's winding is unknown).
-    fn on_template(&self, q: &Similarity, p: &Point3<f64>, m: &Vector3<f64>, tolerance: f64) -> Option<f64> {
-        let (j, d) = self.index.nearest_within(&q.apply(p), tolerance)?;
+    /// `hint`, when given, is a vertex probably near (it changes no answer).
+    fn on_template(
+        &self,
+        q: &Similarity,
+        p: &Point3<f64>,
+        m: &Vector3<f64>,
+        tolerance: f64,
+        hint: Option<u32>,
+    ) -> Option<f64> {
+        let moved = q.apply(p);
+        let (j, d) = match hint {
+            Some(hint) => self.index.nearest_within_hinted(&moved, tolerance, hint),
+            None => self.index.nearest_within(&moved, tolerance),
+        }?;
         (q.apply_vector(m).dot(&self.normals[j as usize]).abs() > 0.7).then_some(d)
     }
 
     /// Scores a pose `q` in [0, 1]: the mean over scan points of
     /// `1 − (d / tolerance)²` for those on the template, 0 for the others.
-    fn score(&self, q: &Similarity, scan: &ScanPoints, tolerance: f64) -> f64 {
+    /// `hints` are the ICP's that ended at `q` on `scan`, or empty.
+    fn score(&self, q: &Similarity, scan: &ScanPoints, tolerance: f64, hints: &[Option<u32>]) -> f64 {
         let total: f64 = scan
             .points
             .iter()
             .zip(&scan.normals)
-            .filter_map(|(p, m)| self.on_template(q, p, m, tolerance))
+            .enumerate()
+            .filter_map(|(i, (p, m))| self.on_template(q, p, m, tolerance, hints.get(i).copied().flatten()))
             .map(|d| 1.0 - (d / tolerance).powi(2))
             .sum();
         total / scan.points.len() as f64
@@ -370,7 +396,7 @@ impl TemplateSurface {
         scan.points
             .iter()
             .zip(&scan.normals)
-            .map(|(p, m)| self.on_template(q, p, m, tolerance).is_some())
+            .map(|(p, m)| self.on_template(q, p, m, tolerance, None).is_some())
             .collect()
     }
 
@@ -386,27 +412,33 @@ impl TemplateSurface {
         far: f64,
         near: f64,
         scale_bounds: Option<(f64, f64)>,
-    ) -> Similarity {
-        self.refine_steps(q, scan, 0..iterations, iterations, far, near, scale_bounds)
+    ) -> Refined {
+        let start = Refined {
+            pose: q,
+            hints: Vec::new(),
+        };
+        self.refine_steps(start, scan, 0..iterations, iterations, far, near, scale_bounds)
     }
 
-    /// Iterations `steps` of [`refine`](Self::refine)'s `iterations`.
+    /// Iterations `steps` of [`refine`](Self::refine)'s `iterations`, from
+    /// `start`'s pose and hints (on `scan`; empty: none yet).
     #[allow(clippy::too_many_arguments)]
     fn refine_steps(
         &self,
-        mut q: Similarity,
+        start: Refined,
         scan: &ScanPoints,
         steps: std::ops::Range<usize>,
         iterations: usize,
         far: f64,
         near: f64,
         scale_bounds: Option<(f64, f64)>,
-    ) -> Similarity {
+    ) -> Refined {
         let template = self.index.points();
-        // Each point's last nearest vertex, the next query's hint: the pose
-        // moves little from one iteration to the next (the search's queries
-        // are most of its time).
-        let mut last: Vec<Option<u32>> = vec![None; scan.points.len()];
+        let Refined {
+            pose: mut q,
+            hints: mut last,
+        } = start;
+        last.resize(scan.points.len(), None);
         for it in steps {
             let limit = geometric([far, near], progress(it, iterations));
             let moved: Vec<Point3<f64>> = scan.points.iter().map(|p| q.apply(p)).collect();
@@ -466,7 +498,7 @@ impl TemplateSurface {
             };
             q = step.then_after(&q);
         }
-        q
+        Refined { pose: q, hints: last }
     }
 }
 
@@ -652,17 +684,17 @@ pub fn detect_landmarks(
         // (most starts are far off, and far queries are the costly ones),
         // the best of them more on a denser one. Steps `steps` of an ICP of
         // `iterations`, each start scored at the end.
-        let run_steps = |starts: &[Similarity],
+        let run_steps = |starts: Vec<Refined>,
                          scan: &ScanPoints,
                          steps: std::ops::Range<usize>,
                          iterations: usize|
-         -> Vec<Candidate> {
-            let mut c: Vec<Candidate> = crate::parallel::install(|| {
+         -> Vec<(Candidate, Hints)> {
+            let mut c: Vec<(Candidate, Hints)> = crate::parallel::install(|| {
                 starts
-                    .par_iter()
+                    .into_par_iter()
                     .map(|start| {
-                        let pose = surface.refine_steps(
-                            *start,
+                        let Refined { pose, hints } = surface.refine_steps(
+                            start,
                             scan,
                             steps.clone(),
                             iterations,
@@ -670,26 +702,47 @@ pub fn detect_landmarks(
                             0.1 * iod_t,
                             None,
                         );
-                        let score = surface.score(&pose, scan, tolerance);
-                        Candidate {
+                        let score = surface.score(&pose, scan, tolerance, &hints);
+                        let candidate = Candidate {
                             pose,
                             score,
                             rank: score,
-                        }
+                        };
+                        (candidate, hints)
                     })
                     .collect()
             });
-            c.sort_by(|a, b| b.score.total_cmp(&a.score));
+            c.sort_by(|a, b| b.0.score.total_cmp(&a.0.score));
             c
         };
+        // The best `count` of `ranked`, to go on (on the same sample, with
+        // their hints, or from their poses alone on another).
+        let best = |ranked: Vec<(Candidate, Hints)>, count: usize, same_sample: bool| -> Vec<Refined> {
+            ranked
+                .into_iter()
+                .take(count)
+                .map(|(c, hints)| Refined {
+                    pose: c.pose,
+                    hints: if same_sample { hints } else { Vec::new() },
+                })
+                .collect()
+        };
         let n = options.coarse_iterations;
-        let halfway = run_steps(&starts, &coarse_scan, 0..n / 2, n);
+        let starts: Vec<Refined> = starts
+            .into_iter()
+            .map(|pose| Refined {
+                pose,
+                hints: Vec::new(),
+            })
+            .collect();
         let going_on = ((starts.len() as f64 * options.coarse_halfway_kept).ceil() as usize).max(options.coarse_kept);
-        let going_on: Vec<Similarity> = halfway.iter().take(going_on).map(|c| c.pose).collect();
-        let coarse = run_steps(&going_on, &coarse_scan, n / 2..n, n);
-        let kept: Vec<Similarity> = coarse.iter().take(options.coarse_kept).map(|c| c.pose).collect();
+        let halfway = run_steps(starts, &coarse_scan, 0..n / 2, n);
+        let coarse = run_steps(best(halfway, going_on, true), &coarse_scan, n / 2..n, n);
         let m = options.search_iterations;
-        let candidates = run_steps(&kept, &search_scan, 0..m, m);
+        let candidates: Vec<Candidate> = run_steps(best(coarse, options.coarse_kept, false), &search_scan, 0..m, m)
+            .into_iter()
+            .map(|(c, _)| c)
+            .collect();
         // The best distinct poses (a start converging onto another's pose adds nothing).
         let iod_scan = iod_t * scale_guess;
         let mut distinct: Vec<Candidate> = Vec::new();
@@ -713,8 +766,8 @@ pub fn detect_landmarks(
         // same reason a pose is also refined at the unit's size, and the
         // better-ranked of the two kept: a right pose whose free scale
         // drifted would otherwise lose to a wrong one of a likelier size.
-        let ranked = |pose: Similarity| {
-            let score = surface.score(&pose, &refine_scan, tolerance);
+        let ranked = |Refined { pose, hints }: Refined| {
+            let score = surface.score(&pose, &refine_scan, tolerance, &hints);
             let rank = if snapped {
                 let log_size = (1.0 / (pose.scale * scale_guess)).ln();
                 score * (-0.5 * (log_size / options.size_sd).powi(2)).exp()
@@ -928,6 +981,68 @@ fn coverage(scan: &SurfaceIndex, points: impl ExactSizeIterator<Item = Point3<f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The hints bound queries, never answers: an ICP split in two with its
+    /// hints carried over, and one restarted without them, end where the
+    /// whole ICP does, and a pose scores the same with its ICP's hints.
+    #[test]
+    fn hints_change_no_pose_and_no_score() {
+        let template = Template::default_ict().unwrap();
+        let tpos = &template.mesh.positions;
+        let surface = TemplateSurface {
+            index: PointIndex::new(tpos).unwrap(),
+            normals: vertex_normals(&template.mesh, NormalWeighting::Angle),
+        };
+        // Every 37th template vertex in mm, turned 24° and shifted 14 mm:
+        // the scan, and the pose that takes it back is the one sought.
+        let truth = Similarity {
+            scale: 1.0,
+            rotation: Rotation3::from_euler_angles(0.2, 0.35, -0.1),
+            translation: Vector3::new(12.0, -5.0, 4.0),
+        };
+        let scan = ScanPoints {
+            points: tpos.iter().step_by(37).map(|p| truth.apply(p)).collect(),
+            normals: surface
+                .normals
+                .iter()
+                .step_by(37)
+                .map(|n| truth.apply_vector(n))
+                .collect(),
+        };
+        let start = || Refined {
+            pose: Similarity::identity(),
+            hints: Vec::new(),
+        };
+        let (far, near) = (30.0, 6.0);
+        let whole = surface.refine_steps(start(), &scan, 0..8, 8, far, near, None);
+        let first = surface.refine_steps(start(), &scan, 0..4, 8, far, near, None);
+        assert!(first.hints.iter().any(Option::is_some));
+        let first_pose = first.pose;
+        let carried = surface.refine_steps(first, &scan, 4..8, 8, far, near, None);
+        let restarted = surface.refine_steps(
+            Refined {
+                pose: first_pose,
+                hints: Vec::new(),
+            },
+            &scan,
+            4..8,
+            8,
+            far,
+            near,
+            None,
+        );
+        for other in [&carried, &restarted] {
+            assert_eq!(other.pose.rotation, whole.pose.rotation);
+            assert_eq!(other.pose.translation, whole.pose.translation);
+        }
+        // Near the truth (and so a test of something that moves).
+        let back = whole.pose.then_after(&truth);
+        assert!(crate::rigid::rotation_angle_deg(&back.rotation) < 1.0, "{back:?}");
+        let tolerance = 5.0;
+        let hinted = surface.score(&whole.pose, &scan, tolerance, &whole.hints);
+        assert_eq!(hinted, surface.score(&whole.pose, &scan, tolerance, &[]));
+        assert!(hinted > 0.5, "{hinted}");
+    }
 
     #[test]
     fn a_close_second_pose_is_ambiguous_only_on_a_partial_scan() {
