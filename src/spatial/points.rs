@@ -158,14 +158,24 @@ where
 mod tests {
     use super::*;
 
+    /// 500 points along a winding curve.
+    fn scattered_points() -> Vec<Point3<f64>> {
+        (0..500)
+            .map(|i| Point3::new((i as f64 * 0.37).sin() * 3.0, (i as f64 * 0.11).cos(), i as f64 * 0.01))
+            .collect()
+    }
+
+    /// The `j`th query point, about the same region as [`scattered_points`].
+    fn query(j: u32) -> Point3<f64> {
+        Point3::new((j as f64 * 0.7).cos() * 3.0, (j as f64 * 0.3).sin(), j as f64 * 0.05)
+    }
+
     #[test]
     fn a_hint_changes_no_answer() {
-        let pts: Vec<Point3<f64>> = (0..500)
-            .map(|i| Point3::new((i as f64 * 0.37).sin() * 3.0, (i as f64 * 0.11).cos(), i as f64 * 0.01))
-            .collect();
+        let pts = scattered_points();
         let index = PointIndex::new(&pts).unwrap();
         for j in 0..200 {
-            let q = Point3::new((j as f64 * 0.7).cos() * 3.0, (j as f64 * 0.3).sin(), j as f64 * 0.05);
+            let q = query(j);
             for limit in [0.05, 0.5, 5.0] {
                 let plain = index.nearest_within(&q, limit);
                 // Hints near and far, on the answer itself, and out of range.
@@ -184,12 +194,10 @@ mod tests {
 
     #[test]
     fn nearest_matches_brute_force() {
-        let pts: Vec<Point3<f64>> = (0..500)
-            .map(|i| Point3::new((i as f64 * 0.37).sin() * 3.0, (i as f64 * 0.11).cos(), i as f64 * 0.01))
-            .collect();
+        let pts = scattered_points();
         let index = PointIndex::new(&pts).unwrap();
         for j in 0..100 {
-            let q = Point3::new((j as f64 * 0.7).cos() * 3.0, (j as f64 * 0.3).sin(), j as f64 * 0.05);
+            let q = query(j);
             let (i, d) = index.nearest(&q);
             let best = pts.iter().map(|p| (p - q).norm()).fold(f64::INFINITY, f64::min);
             assert!((d - best).abs() < 1e-12);
