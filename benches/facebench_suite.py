@@ -6,13 +6,22 @@ independent of this project): morphface and, optionally, trimesh's
     python benches/facebench_suite.py --binary target/release/morphface \
         --suite /tmp/facebench-dev --work build/bench-facebench \
         [--facebench ../shared/facebench] [--peer-trimesh] [--jobs 1] \
-        [--label NAME] [-- extra morphface register arguments]
+        [--label NAME] [--no-landmarks | --shown-landmarks] \
+        [-- extra morphface register arguments]
 
 morphface reads only each case's scan.ply and scan_landmarks.txt (the
-built-in template and prior), as facebench's README allows. The table is
-facebench's (vis_mean: mean distance of the registered vertices to their
-true positions over the vertices the scanner saw, mm), with morphface's
-own wall time per case next to it. `--jobs 2` halves the wall time of an
+built-in template and prior), as facebench's README allows.
+
+facebench's scan_landmarks.txt lists all 68 landmarks, those on parts the
+scan does not show too (a noisy copy of the true ones), which no annotator
+could place. `--shown-landmarks` gives morphface only the landmarks within
+max(5 mm, 3 sigma of the case's landmark noise) of the scan's surface (the
+others `nan`), what a person marking the scan could see; the harness reads
+the unit and the noise from params.json for this, morphface never does.
+
+The table is facebench's (vis_mean: mean distance of the registered
+vertices to their true positions over the vertices the scanner saw, mm),
+with morphface's own wall time per case next to it. `--jobs 2` halves the wall time of an
 accuracy run; times are only meaningful with `--jobs 1`. Asserts nothing.
 """
 
@@ -27,11 +36,33 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 
-def register(binary, case_dir, out_dir, extra, landmarks=True):
+def shown_landmarks(binary, case_dir, out_dir):
+    """Writes the case's scan landmarks to out_dir with those the scan does
+    not show (farther than max(5 mm, 3 sigma) from its surface) set to nan;
+    returns the path."""
+    name = case_dir.name
+    params = json.loads((case_dir / "params.json").read_text())
+    reach = max(5.0, 3.0 * params["landmarks"]["sigma_mm"]) / params["mm_per_unit"]
+    given = case_dir / "scan_landmarks.txt"
+    closest = out_dir / f"{name}.landmark_distances.txt"
+    subprocess.run([binary, "closest", "--mesh", str(case_dir / "scan.ply"), "--points", str(given),
+                    "--out", str(closest)], check=True, capture_output=True)
+    points = [ln.strip() for ln in given.read_text().splitlines() if ln.strip()]
+    hits = [ln for ln in closest.read_text().splitlines() if ln.strip()]
+    assert len(points) == len(hits), f"{name}: {len(points)} landmarks, {len(hits)} closest points"
+    # `<=` is false for nan: a missing landmark stays missing.
+    rows = [p if float(h.split()[3]) <= reach else "nan nan nan" for p, h in zip(points, hits)]
+    path = out_dir / f"{name}.shown_landmarks.txt"
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def register(binary, case_dir, out_dir, extra, landmarks=True, shown=False):
     name = case_dir.name
     out = out_dir / f"{name}.ply"
     report = out_dir / f"{name}.json"
-    given = ["--scan-landmarks", str(case_dir / "scan_landmarks.txt")] if landmarks else []
+    points = shown_landmarks(binary, case_dir, out_dir) if shown else case_dir / "scan_landmarks.txt"
+    given = ["--scan-landmarks", str(points)] if landmarks else []
     t0 = time.time()
     p = subprocess.run(
         [binary, "register", "--scan", str(case_dir / "scan.ply"), *given,
@@ -84,13 +115,18 @@ def main():
     ap.add_argument("--label", default="morphface")
     ap.add_argument("--no-landmarks", action="store_true",
                     help="register without the scan's landmarks (they are detected; facebench's stay for scoring)")
+    ap.add_argument("--shown-landmarks", action="store_true",
+                    help="give only the landmarks within max(5 mm, 3 sigma) of the scan's surface, the others nan")
     ap.add_argument("extra", nargs="*", help="extra arguments for morphface register (after --)")
     a = ap.parse_args()
+    if a.shown_landmarks and a.no_landmarks:
+        ap.error("--shown-landmarks gives landmarks; --no-landmarks gives none")
     cases = [ln.strip() for ln in open(a.suite / "cases.txt") if ln.strip()]
     ours = a.work / a.label
     ours.mkdir(parents=True, exist_ok=True)
     with ThreadPoolExecutor(a.jobs) as pool:
-        runs = list(pool.map(lambda c: register(a.binary, a.suite / c, ours, a.extra, not a.no_landmarks), cases))
+        runs = list(pool.map(lambda c: register(a.binary, a.suite / c, ours, a.extra, not a.no_landmarks,
+                                                   a.shown_landmarks), cases))
     reports = {name: (rep, wall) for name, rep, wall in runs}
     scores = score(a.python, a.facebench, a.suite, ours)
     peer_scores, peer_times = {}, {}
@@ -129,6 +165,10 @@ def main():
     line = (f"{'MEAN (' + str(len(done)) + ' cases)':30s} {mean:8.3f}   max {max(vis(scores, c) for c in done):.3f}"
             f"   median time {statistics.median(times):.2f} s   flipped {sum(scores[c]['sanity']['flipped_triangles'] for c in done)}")
     print(line)
+    if a.shown_landmarks:
+        rows = [ln for c in cases for ln in (ours / f"{c}.shown_landmarks.txt").read_text().splitlines()]
+        kept = sum("nan" not in ln for ln in rows)
+        print(f"landmarks given: {kept} of {len(rows)}, those within reach of the scan's surface")
     if a.peer_trimesh and peer_scores:
         pm = statistics.mean(vis(peer_scores, c) for c in peer_scores)
         print(f"{'trimesh nricp_amberg':30s} {pm:8.3f}   median time {statistics.median(peer_times.values()):.1f} s")
