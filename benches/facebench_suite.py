@@ -21,8 +21,9 @@ the unit and the noise from params.json for this, morphface never does.
 
 The table is facebench's (vis_mean: mean distance of the registered
 vertices to their true positions over the vertices the scanner saw, mm),
-with morphface's own wall time per case next to it. `--jobs 2` halves the wall time of an
-accuracy run; times are only meaningful with `--jobs 1`. Asserts nothing.
+with morphface's own wall time per case next to it. `--jobs 2` halves the
+wall time of an accuracy run; times are only meaningful with `--jobs 1`.
+Asserts nothing.
 """
 
 import argparse
