@@ -45,6 +45,17 @@ pub fn start_shape(
     }
 }
 
+/// The prior fit's iterations, and how many of them on its coarse sample,
+/// when some of the template's landmarks have no scan position (51 iBUG
+/// points without the jaw, or only those a scan shows): the default's 8
+/// fine iterations after 112 coarse ones instead of 52. facebench with only
+/// the landmarks each scan shows (`benches/facebench_suite.py
+/// --shown-landmarks`), mean visible error: dev 0.855 -> 0.825 mm, its
+/// seeds + 7000 0.883 -> 0.855 and + 9000 0.921 -> 0.872 (k11, one view,
+/// 1.67 -> 1.36), any pose 1.373 -> 1.350; about 0.6 s more per
+/// registration on a slow machine (docs/tuning.md).
+const PARTIAL_LANDMARKS_ITERATIONS: (usize, usize) = (120, 112);
+
 /// The half of [`start_shape`] with a prior that needs no scan: the prior's
 /// frame and the fit's basis ([`PriorFitBasis`]). [`super::register`]
 /// builds it while the scan is being cleaned.
@@ -68,8 +79,21 @@ impl<'a> StartPlan<'a> {
         // vertices give the similarity between them.
         let prior_to_template = prior_frame(prior, &template.mesh.positions)?;
         let defaults = PriorFitOptions::default();
+        // Fewer landmarks leave more of the face to the surface, and the
+        // surface moves it slowly: the fit runs longer on its coarse sample.
+        let partial =
+            template.landmarks.iter().enumerate().any(|(l, &v)| {
+                v != u32::MAX && !scan_landmarks.get(l).is_some_and(|p| p.iter().all(|x| x.is_finite()))
+            });
+        let (iterations, coarse_iterations) = if partial {
+            PARTIAL_LANDMARKS_ITERATIONS
+        } else {
+            (defaults.iterations, defaults.coarse_iterations)
+        };
         let options = PriorFitOptions {
             landmark_weight: defaults.landmark_weight.map(|w| w * landmark_weight),
+            iterations,
+            coarse_iterations,
             ..defaults
         };
         Ok(StartPlan {
