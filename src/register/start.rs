@@ -50,7 +50,7 @@ pub fn start_shape(
 /// points without the jaw, or only those a scan shows): the default's 8
 /// fine iterations after 112 coarse ones instead of 52. facebench with only
 /// the landmarks each scan shows (`benches/facebench_suite.py
-/// --shown-landmarks`), mean visible error: dev 0.855 -> 0.825 mm, its
+/// --shown-landmarks`), mean visible error: dev 0.855 -> 0.824 mm, its
 /// seeds + 7000 0.883 -> 0.855 and + 9000 0.921 -> 0.872 (k11, one view,
 /// 1.67 -> 1.36), any pose 1.373 -> 1.350; about 0.6 s more per
 /// registration on a slow machine (docs/tuning.md).
