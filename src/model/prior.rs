@@ -254,6 +254,19 @@ impl ShapePrior {
     }
 }
 
+/// `(landmark index, template vertex)` of the landmarks a prior fit uses:
+/// those with a template vertex (`landmarks[l]`, `u32::MAX`: none) and a
+/// finite scan position.
+pub(crate) fn fitted_landmarks(landmarks: &[u32], scan_landmarks: &[Point3<f64>]) -> Vec<(usize, usize)> {
+    landmarks
+        .iter()
+        .zip(scan_landmarks)
+        .enumerate()
+        .filter(|(_, (v, q))| **v != u32::MAX && q.iter().all(|x| x.is_finite()))
+        .map(|(l, (&v, _))| (l, v as usize))
+        .collect()
+}
+
 /// Settings of [`fit_prior`].
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct PriorFitOptions {
@@ -598,13 +611,7 @@ impl<'a> PriorFitBasis<'a> {
         let k = det0 + detail.count();
         let centroid =
             Point3::from(prior.mean.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / n.max(1) as f64);
-        let landmarks: Vec<(usize, usize)> = landmarks
-            .iter()
-            .zip(scan_landmarks)
-            .enumerate()
-            .filter(|(_, (v, q))| **v != u32::MAX && q.iter().all(|x| x.is_finite()))
-            .map(|(l, (&v, _))| (l, v as usize))
-            .collect();
+        let landmarks = fitted_landmarks(landmarks, scan_landmarks);
         let columns = Columns {
             kid,
             kex,

@@ -5,7 +5,7 @@
 use super::RegisterError;
 use super::align::Aligned;
 use super::template::Template;
-use crate::model::prior::{FitTarget, PriorFitBasis, PriorFitOptions, ShapePrior};
+use crate::model::prior::{FitTarget, PriorFitBasis, PriorFitOptions, ShapePrior, fitted_landmarks};
 use crate::rigid::Similarity;
 use crate::spatial::SurfaceIndex;
 use nalgebra::Point3;
@@ -81,10 +81,8 @@ impl<'a> StartPlan<'a> {
         let defaults = PriorFitOptions::default();
         // Fewer landmarks leave more of the face to the surface, and the
         // surface moves it slowly: the fit runs longer on its coarse sample.
-        let partial =
-            template.landmarks.iter().enumerate().any(|(l, &v)| {
-                v != u32::MAX && !scan_landmarks.get(l).is_some_and(|p| p.iter().all(|x| x.is_finite()))
-            });
+        let partial = fitted_landmarks(&template.landmarks, scan_landmarks).len()
+            < template.landmarks.iter().filter(|&&v| v != u32::MAX).count();
         let (iterations, coarse_iterations) = if partial {
             PARTIAL_LANDMARKS_ITERATIONS
         } else {
