@@ -175,7 +175,11 @@ pub struct DetectionOptions {
     /// become 0.927 / 2.326 / 0.943 / 2.304 and 5.90 / 5.48 (the hair
     /// cases d05 1.48 -> 1.00, p05 1.16 -> 0.81, p12 4.07 -> 3.51; the
     /// sphere over an eye, h08, 1.86 -> 2.61); at 0.85, 0.926 / 2.337 /
-    /// 0.947 / 2.263 and 6.03 / 5.66.
+    /// 0.947 / 2.263 and 6.03 / 5.66. Its last 48 iterations read the
+    /// fine sample (every 4th vertex), 72 the coarse one: with only 16
+    /// fine, dev / its seeds + 7000 / + 9000 gave 0.918 / 0.917 / 0.907
+    /// mm against 0.886 / 0.897 / 0.894, at 0.05-0.25 s more
+    /// (docs/tuning.md).
     pub prior_fit: PriorFitOptions,
     /// Where the scan shows a gap between the lips at the found pose (an
     /// open mouth), the prior fit keeps the template's inner-lip landmarks
@@ -221,7 +225,7 @@ impl Default for DetectionOptions {
             scan_resolution: Some(0.6),
             prior_fit: PriorFitOptions {
                 iterations: 120,
-                coarse_iterations: 104,
+                coarse_iterations: 72,
                 noise_iod: [0.04, 0.01],
                 expression_noise_iod: Some([0.04, 0.025]),
                 robust_scale: [1.0, 0.6],
