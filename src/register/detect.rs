@@ -178,7 +178,7 @@ pub struct DetectionOptions {
     /// 0.947 / 2.263 and 6.03 / 5.66. Its last 48 iterations read the
     /// fine sample (every 4th vertex), 72 the coarse one: with only 16
     /// fine, dev / its seeds + 7000 / + 9000 gave 0.918 / 0.917 / 0.907
-    /// mm against 0.886 / 0.897 / 0.894, at 0.05-0.25 s more
+    /// mm against 0.886 / 0.897 / 0.894, at 0.07-0.26 s more
     /// (docs/tuning.md).
     pub prior_fit: PriorFitOptions,
     /// Where the scan shows a gap between the lips at the found pose (an
