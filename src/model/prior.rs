@@ -278,12 +278,14 @@ pub struct PriorFitOptions {
     /// (geometric in between): the balance between data and prior. A
     /// strong prior first holds the face together while the pose and the
     /// closest points settle; a weak one at the end lets the modes and the
-    /// detail take the person's shape (0.04 and 0.015 of a 65 mm IOD: 2.6
-    /// and 1.0 mm). facebench with landmarks, mean visible error on dev /
-    /// its seeds + 7000 / any pose: 0.902 / 0.941 / 1.221 mm at a fixed
-    /// 0.03, 0.858 / 0.899 / 1.188 at 0.02, 0.830 / 0.861 / 1.183 at 0.04
-    /// to 0.015, 0.843 / 0.881 at 0.04 to 0.01, 0.826 / 0.854 at 0.05 to
-    /// 0.015.
+    /// detail take the person's shape (0.04 and 0.01 of a 65 mm IOD: 2.6
+    /// and 0.65 mm). How weak the end may be depends on how hard the
+    /// landmarks pull there ([`landmark_weight`](Self::landmark_weight)):
+    /// with the landmark weight ending at 1, facebench with landmarks gave
+    /// on dev / its seeds + 7000 / any pose 0.902 / 0.941 / 1.221 mm at a
+    /// fixed 0.03, 0.830 / 0.861 / 1.183 at 0.04 to 0.015 and 0.843 / 0.881
+    /// at 0.04 to 0.01; ending at 0.3, dev 0.772 / 0.750 / 0.743 at 0.04 to
+    /// 0.015 / 0.012 / 0.01 (docs/tuning.md).
     pub noise_iod: [f64; 2],
     /// The same schedule for the expression weights alone (`None`: they
     /// follow `noise_iod`). A fit without landmarks reads the expression
@@ -295,7 +297,15 @@ pub struct PriorFitOptions {
     pub expression_sigma: f64,
     /// A landmark counts as this many vertices at the first iteration and
     /// `landmark_weight[1]` at the last: landmarks carry annotation noise of
-    /// millimetres, so the surface takes over once it is close.
+    /// millimetres, so the surface takes over once it is close. facebench
+    /// (landmarks with 1.5-4 mm of noise), mean visible error on dev at an
+    /// end of 1 / 0.5 / 0.3 / 0.2 / 0.1: 0.813 / 0.777 / 0.772 / 0.780 /
+    /// 0.808 mm with the prior's end at 0.015, 0.743 at 0.3 with the
+    /// default 0.01 (docs/tuning.md). The registered landmark
+    /// vertices then sit farther from hand-placed annotations, which also
+    /// mark what the surface does not show (eyebrow hair, a jaw drawn on the
+    /// silhouette): James 4.48 -> 5.53 % of the pupils' IOD with the prior's
+    /// end at 0.01, while his point-to-surface error falls 0.99 -> 0.82 %.
     pub landmark_weight: [f64; 2],
     /// Distance limit, in mean template edges, at the first and the last iteration.
     pub distance_limit: [f64; 2],
@@ -304,8 +314,9 @@ pub struct PriorFitOptions {
     /// last (geometric in between). Wide while the face is far from the
     /// scan; tighter at the end, when the skin lies within a fraction of an
     /// edge and hair millimetres off it would otherwise keep pulling.
-    /// facebench with landmarks, mean visible error on dev / its seeds +
-    /// 7000 / any pose: 0.830 / 0.861 / 1.183 mm at a fixed 1; 0.813 /
+    /// facebench with landmarks (measured with the landmark weight ending
+    /// at 1), mean visible error on dev / its seeds + 7000 / any pose:
+    /// 0.830 / 0.861 / 1.183 mm at a fixed 1; 0.813 /
     /// 0.855 / 1.185 at 1 to 0.8 (the hair cases d05 1.010 -> 0.779, d12
     /// 0.807 -> 0.696); 0.813 on dev at 0.7; 0.816 / 0.845 / 1.190 at 0.6.
     /// A tighter end also lets go of the real scans' coarser parts: James
@@ -382,10 +393,10 @@ impl Default for PriorFitOptions {
         PriorFitOptions {
             iterations: 60,
             stride: 4,
-            noise_iod: [0.04, 0.015],
+            noise_iod: [0.04, 0.01],
             expression_noise_iod: None,
             expression_sigma: 0.5,
-            landmark_weight: [10.0, 1.0],
+            landmark_weight: [10.0, 0.3],
             distance_limit: [10.0, 3.0],
             robust_scale: [1.0, 0.8],
             front_robust_factor: 1.0,

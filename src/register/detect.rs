@@ -228,6 +228,9 @@ impl Default for DetectionOptions {
                 coarse_iterations: 72,
                 noise_iod: [0.04, 0.01],
                 expression_noise_iod: Some([0.04, 0.025]),
+                // Its only landmarks are the inner lips' rims, which pull
+                // only from beyond their tolerance.
+                landmark_weight: [10.0, 1.0],
                 robust_scale: [1.0, 0.6],
                 front_robust_factor: 0.75,
                 pose_iterations: 20,
