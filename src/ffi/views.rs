@@ -11,7 +11,7 @@
 //! addressed elements must not overlap. No alignment is required.
 //!
 //! Every output of the C API follows one rule, implemented here by
-//! [`OutArray`] and the `write_*` functions:
+//! `OutArray` and the `write_*` functions:
 //! - an array comes with its capacity in elements (a `count`/`*_capacity`
 //!   argument, or a buffer's `count`), except an array with one entry per
 //!   element of an input of the same call (one per query), whose length is
