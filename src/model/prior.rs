@@ -301,11 +301,12 @@ pub struct PriorFitOptions {
     /// (landmarks with 1.5-4 mm of noise), mean visible error on dev at an
     /// end of 1 / 0.5 / 0.3 / 0.2 / 0.1: 0.813 / 0.777 / 0.772 / 0.780 /
     /// 0.808 mm with the prior's end at 0.015, 0.743 at 0.3 with the
-    /// default 0.01 (docs/tuning.md). The registered landmark
+    /// default 0.01 and 0.734 with the robust scale's end at 0.7 too
+    /// (docs/tuning.md). The registered landmark
     /// vertices then sit farther from hand-placed annotations, which also
     /// mark what the surface does not show (eyebrow hair, a jaw drawn on the
-    /// silhouette): James 4.48 -> 5.53 % of the pupils' IOD with the prior's
-    /// end at 0.01, while his point-to-surface error falls 0.99 -> 0.82 %.
+    /// silhouette): James 4.48 -> 5.39 % of the pupils' IOD with the
+    /// defaults, while his point-to-surface error falls 0.99 -> 0.83 %.
     pub landmark_weight: [f64; 2],
     /// Distance limit, in mean template edges, at the first and the last iteration.
     pub distance_limit: [f64; 2],
@@ -314,16 +315,19 @@ pub struct PriorFitOptions {
     /// last (geometric in between). Wide while the face is far from the
     /// scan; tighter at the end, when the skin lies within a fraction of an
     /// edge and hair millimetres off it would otherwise keep pulling.
-    /// facebench with landmarks (measured with the landmark weight ending
-    /// at 1), mean visible error on dev / its seeds + 7000 / any pose:
-    /// 0.830 / 0.861 / 1.183 mm at a fixed 1; 0.813 /
-    /// 0.855 / 1.185 at 1 to 0.8 (the hair cases d05 1.010 -> 0.779, d12
-    /// 0.807 -> 0.696); 0.813 on dev at 0.7; 0.816 / 0.845 / 1.190 at 0.6.
-    /// A tighter end also lets go of the real scans' coarser parts: James
-    /// (6,393 vertices) at 1 / 0.8 / 0.6 has feature-point errors of 4.71 /
-    /// 4.48 / 4.18 % of the pupils' IOD and 258 / 117 / 48 flipped
-    /// triangles, but point-to-surface errors of 0.86 / 0.99 / 1.29 %, the
-    /// rise under the nose, where the fit no longer follows his scan.
+    /// facebench with landmarks, the landmark weight then ending at 1, mean
+    /// visible error on dev / its seeds + 7000 / any pose: 0.830 / 0.861 /
+    /// 1.183 mm at a fixed 1; 0.813 / 0.855 / 1.185 at 1 to 0.8 (the hair
+    /// cases d05 1.010 -> 0.779, d12 0.807 -> 0.696); 0.813 on dev at 0.7;
+    /// 0.816 / 0.845 / 1.190 at 0.6. With its end at 0.3 (and the prior's at
+    /// 0.01), dev / seeds + 7000 / + 9000 gave 0.743 / 0.782 / 0.715 at 0.8,
+    /// 0.734 / 0.774 / 0.710 at 0.7 and 0.733 / 0.767 / 0.707 at 0.6, the
+    /// hair and sphere cases gaining. A tighter end also lets go of the real
+    /// scans' coarser parts: James (6,393 vertices), with the landmark
+    /// weight ending at 1, at 1 / 0.8 / 0.6 had point-to-surface errors of
+    /// 0.86 / 0.99 / 1.29 % of the pupils' IOD, the rise under the nose,
+    /// where the fit no longer follows his scan; with its end at 0.3, 0.82
+    /// / 0.83 / 0.91 % at 0.8 / 0.7 / 0.6.
     pub robust_scale: [f64; 2],
     /// A factor on the robust scale for the scan points in front of the
     /// face (along its outward normal): hair, hands and glasses lie in
@@ -398,7 +402,7 @@ impl Default for PriorFitOptions {
             expression_sigma: 0.5,
             landmark_weight: [10.0, 0.3],
             distance_limit: [10.0, 3.0],
-            robust_scale: [1.0, 0.8],
+            robust_scale: [1.0, 0.7],
             front_robust_factor: 1.0,
             size_sigma: 0.05,
             coarse_iterations: 52,

@@ -54,8 +54,9 @@ pub fn start_shape(
 /// seeds + 7000 0.883 -> 0.855 and + 9000 0.921 -> 0.872 (k11, one view,
 /// 1.67 -> 1.36), any pose 1.373 -> 1.350; about 0.6 s more per
 /// registration on a slow machine (docs/tuning.md). Measured with the
-/// landmark weight ending at 1; at its 0.3, dev gives 0.761 and any pose
-/// 1.258.
+/// landmark weight ending at 1; with the landmarked fit's weaker ends
+/// (0.3, the prior's 0.01, the robust scale's 0.7), dev gives 0.744 and
+/// any pose 1.262.
 const PARTIAL_LANDMARKS_ITERATIONS: (usize, usize) = (120, 112);
 
 /// The half of [`start_shape`] with a prior that needs no scan: the prior's
