@@ -229,7 +229,9 @@ impl Default for DetectionOptions {
                 noise_iod: [0.04, 0.01],
                 expression_noise_iod: Some([0.04, 0.025]),
                 // Its only landmarks are the inner lips' rims, which pull
-                // only from beyond their tolerance.
+                // only from beyond their tolerance; the registration's weaker
+                // end (0.3) was measured for annotated landmarks, this fit
+                // at 1.
                 landmark_weight: [10.0, 1.0],
                 robust_scale: [1.0, 0.6],
                 front_robust_factor: 0.75,
