@@ -10,6 +10,7 @@ use rayon::prelude::*;
 pub struct PointIndex {
     tree: ImmutableKdTree<f64, u32, 3, 32>,
     points: Vec<Point3<f64>>,
+    grid: Option<NearestGrid>,
 }
 
 impl PointIndex {
@@ -40,7 +41,21 @@ impl PointIndex {
         Ok(PointIndex {
             tree: ImmutableKdTree::new_from_slice(&raw),
             points: points.to_vec(),
+            grid: None,
         })
+    }
+
+    /// Adds a grid of cells of side `cell` over the points' bounding box
+    /// grown by `reach` (in the points' units), unless it would take more
+    /// than `max_cells` cells. A [`nearest_within`](Self::nearest_within)
+    /// query whose limit is within the reach then skips the tree when the
+    /// grid shows nothing within the limit, and otherwise searches a ball no
+    /// wider than the distance to a point near its cell: the far queries of
+    /// a global pose search cost almost nothing. The answers stay the same
+    /// (up to equidistant points).
+    pub fn with_grid(mut self, cell: f64, reach: f64, max_cells: usize) -> PointIndex {
+        self.grid = NearestGrid::new(&self.points, cell, reach, max_cells);
+        self
     }
 
     pub fn points(&self) -> &[Point3<f64>] {
@@ -59,9 +74,18 @@ impl PointIndex {
     /// enough, but a far query costs little (the search never leaves the
     /// ball), which is what a global pose search mostly asks.
     pub fn nearest_within(&self, q: &Point3<f64>, max_distance: f64) -> Option<(u32, f64)> {
+        let mut radius = max_distance;
+        if let Some(grid) = self.grid.as_ref().filter(|g| max_distance <= g.reach) {
+            let (lower, near) = grid.bound(q)?;
+            if lower > max_distance {
+                return None;
+            }
+            // A hair above that point's own distance, so that rounding cannot prune it.
+            radius = radius.min((q - self.points[near as usize]).norm() * (1.0 + 1e-9));
+        }
         let one = std::num::NonZeroUsize::MIN;
         self.tree
-            .nearest_n_within::<SquaredEuclidean>(&[q.x, q.y, q.z], max_distance * max_distance, one, false)
+            .nearest_n_within::<SquaredEuclidean>(&[q.x, q.y, q.z], radius * radius, one, false)
             .first()
             .map(|n| (n.item, n.distance.sqrt()))
     }
@@ -127,6 +151,165 @@ impl PointIndex {
     }
 }
 
+/// A grid over a [`PointIndex`]'s points, their bounding box grown by a
+/// reach: each cell holds a lower bound on its centre's distance to the
+/// points and a point near it, so that a query within the reach farther
+/// than its limit is turned down without a search (most of a global pose
+/// search's queries, from poses far off), and the others search a small
+/// ball.
+///
+/// Built without a query: the exact Euclidean distance transform of the
+/// cells holding a point (Felzenszwalb and Huttenlocher's lower envelope of
+/// parabolas, one axis at a time), which bounds the points' distance to
+/// within a cell's diagonal.
+struct NearestGrid {
+    origin: Point3<f64>,
+    cell: f64,
+    dims: [usize; 3],
+    reach: f64,
+    /// Per cell: a point in the nearest cell that holds one, and the
+    /// distance between the two cells' centres.
+    nearest: Vec<(u32, f64)>,
+}
+
+impl NearestGrid {
+    /// Cells of side `cell` covering `pts` (at least one) grown by `reach`
+    /// (both positive, in the points' units); `None` if that would take
+    /// more than `max_cells` cells.
+    fn new(pts: &[Point3<f64>], cell: f64, reach: f64, max_cells: usize) -> Option<NearestGrid> {
+        if !(cell > 0.0 && reach > 0.0 && cell.is_finite() && reach.is_finite()) {
+            return None;
+        }
+        let (lo, hi) = pts.iter().fold((pts[0], pts[0]), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+        let origin = lo - Vector3::repeat(reach);
+        let extent = hi - lo + Vector3::repeat(2.0 * reach);
+        let dims = [0, 1, 2].map(|a| ((extent[a] / cell).ceil() as usize).max(1));
+        let count = dims[0].checked_mul(dims[1])?.checked_mul(dims[2])?;
+        if count > max_cells {
+            return None;
+        }
+        let mut grid = NearestGrid {
+            origin,
+            cell,
+            dims,
+            reach,
+            nearest: Vec::new(),
+        };
+        // Squared distance in cells to the nearest occupied cell, and that cell.
+        let mut squared = vec![f64::INFINITY; count];
+        let mut owner = vec![u32::MAX; count];
+        for (i, p) in pts.iter().enumerate() {
+            if let Some(k) = grid.index_of(p) {
+                if owner[k] == u32::MAX {
+                    squared[k] = 0.0;
+                    owner[k] = i as u32;
+                }
+            }
+        }
+        let strides = [1, dims[0], dims[0] * dims[1]];
+        for axis in 0..3 {
+            let (n, stride) = (dims[axis], strides[axis]);
+            // The lines along `axis`: the cells whose coordinate on it is 0.
+            let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+            let starts: Vec<usize> = (0..dims[b])
+                .flat_map(|j| (0..dims[a]).map(move |i| i * strides[a] + j * strides[b]))
+                .collect();
+            let lines: Vec<(Vec<f64>, Vec<u32>)> = crate::parallel::install(|| {
+                starts
+                    .par_iter()
+                    .with_min_len(64)
+                    .map(|&k0| {
+                        let f: Vec<f64> = (0..n).map(|i| squared[k0 + i * stride]).collect();
+                        let o: Vec<u32> = (0..n).map(|i| owner[k0 + i * stride]).collect();
+                        lower_envelope(&f, &o)
+                    })
+                    .collect()
+            });
+            for (&k0, (f, o)) in starts.iter().zip(lines) {
+                for i in 0..n {
+                    squared[k0 + i * stride] = f[i];
+                    owner[k0 + i * stride] = o[i];
+                }
+            }
+        }
+        grid.nearest = squared
+            .iter()
+            .zip(&owner)
+            .map(|(&d2, &o)| (o, d2.sqrt() * cell))
+            .collect();
+        Some(grid)
+    }
+
+    /// The flat index of the cell holding `q`, if any.
+    fn index_of(&self, q: &Point3<f64>) -> Option<usize> {
+        let mut k = [0usize; 3];
+        for a in 0..3 {
+            let t = (q[a] - self.origin[a]) / self.cell;
+            if !(t >= 0.0 && t < self.dims[a] as f64) {
+                return None;
+            }
+            k[a] = t as usize;
+        }
+        Some(k[0] + self.dims[0] * (k[1] + self.dims[1] * k[2]))
+    }
+
+    /// For `q` within the grid: a lower bound on its distance to the
+    /// points, and a point (maybe not the nearest). `None` outside the
+    /// grid, where every point lies farther than the reach.
+    fn bound(&self, q: &Point3<f64>) -> Option<(f64, u32)> {
+        let k = self.index_of(q)?;
+        let (o, centres) = self.nearest[k];
+        let x = k % self.dims[0];
+        let y = (k / self.dims[0]) % self.dims[1];
+        let z = k / (self.dims[0] * self.dims[1]);
+        let centre = self.origin + Vector3::new(x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5) * self.cell;
+        // A point lies within half a diagonal of its cell's centre, and q of its own.
+        let lower = centres - 0.5 * self.cell * 3f64.sqrt() - (q - centre).norm();
+        Some((lower, o))
+    }
+}
+
+/// One line of the squared distance transform: for each cell `i` the least
+/// `f[j] + (i − j)²` and the `owner` of that `j` (infinite `f`: no owner yet).
+fn lower_envelope(f: &[f64], owner: &[u32]) -> (Vec<f64>, Vec<u32>) {
+    let n = f.len();
+    let mut out = (vec![f64::INFINITY; n], vec![u32::MAX; n]);
+    // Parabola apexes `v` and where each starts to be the lowest, `z`.
+    let mut v: Vec<usize> = Vec::with_capacity(n);
+    let mut z: Vec<f64> = Vec::with_capacity(n + 1);
+    for q in (0..n).filter(|&q| f[q].is_finite()) {
+        loop {
+            let Some(&p) = v.last() else {
+                v.push(q);
+                z.push(f64::NEG_INFINITY);
+                break;
+            };
+            let s = ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64));
+            if s <= *z.last().unwrap() {
+                v.pop();
+                z.pop();
+            } else {
+                v.push(q);
+                z.push(s);
+                break;
+            }
+        }
+    }
+    if v.is_empty() {
+        return out;
+    }
+    let mut j = 0;
+    for i in 0..n {
+        while j + 1 < v.len() && z[j + 1] < i as f64 {
+            j += 1;
+        }
+        let p = v[j];
+        out.0[i] = f[p] + ((i as f64) - (p as f64)).powi(2);
+        out.1[i] = owner[p];
+    }
+    out
+}
+
 /// The least-squares plane through `points` (at least one): their centroid
 /// and the unit direction of least variance (PCA; its sign as the eigen
 /// solver returns it). Iterates `points` twice, allocating nothing.
@@ -190,6 +373,56 @@ mod tests {
         }
         // A query on an indexed point, hinted with it: distance 0 is kept.
         assert_eq!(index.nearest_within_hinted(&pts[17], 1.0, 17), Some((17, 0.0)));
+    }
+
+    #[test]
+    fn a_grid_changes_no_answer() {
+        let pts = scattered_points();
+        let plain = PointIndex::new(&pts).unwrap();
+        for (cell, reach) in [(0.1, 0.5), (0.3, 2.0), (1.0, 0.5), (5.0, 3.0)] {
+            let gridded = PointIndex::new(&pts).unwrap().with_grid(cell, reach, 1 << 20);
+            assert!(gridded.grid.is_some());
+            // The queries' region and well beyond it (outside the grid).
+            for j in 0..400 {
+                let q = query(j) * if j % 4 == 0 { 3.0 } else { 1.0 };
+                for limit in [0.01, 0.2, 0.5, 2.0, 10.0] {
+                    let want = plain.nearest_within(&q, limit);
+                    let got = gridded.nearest_within(&q, limit);
+                    assert_eq!(got, want, "cell {cell}, reach {reach}, query {j}, limit {limit}");
+                    let hint = (j * 13) % 500;
+                    assert_eq!(gridded.nearest_within_hinted(&q, limit, hint), want);
+                }
+            }
+        }
+        // Too many cells: no grid, the same answers.
+        let none = PointIndex::new(&pts).unwrap().with_grid(0.001, 1.0, 1000);
+        assert!(none.grid.is_none());
+        assert_eq!(
+            none.nearest_within(&query(3), 1.0),
+            plain.nearest_within(&query(3), 1.0)
+        );
+    }
+
+    #[test]
+    fn the_grids_distance_transform_is_exact() {
+        // Every cell's distance to the nearest occupied cell, against all pairs.
+        let pts: Vec<Point3<f64>> = scattered_points().into_iter().step_by(25).collect();
+        let grid = NearestGrid::new(&pts, 0.4, 1.0, 1 << 20).unwrap();
+        let [nx, ny, _] = grid.dims;
+        let coords = |k: usize| Vector3::new((k % nx) as f64, ((k / nx) % ny) as f64, (k / (nx * ny)) as f64);
+        let occupied: Vec<usize> = pts.iter().map(|p| grid.index_of(p).unwrap()).collect();
+        for (k, &(owner, distance)) in grid.nearest.iter().enumerate() {
+            let best = occupied
+                .iter()
+                .map(|&o| (coords(o) - coords(k)).norm() * grid.cell)
+                .fold(f64::INFINITY, f64::min);
+            assert!((distance - best).abs() < 1e-9, "cell {k}: {distance} against {best}");
+            let from_owner = (coords(grid.index_of(&pts[owner as usize]).unwrap()) - coords(k)).norm() * grid.cell;
+            assert!(
+                (from_owner - best).abs() < 1e-9,
+                "cell {k}: its point is not in a nearest cell"
+            );
+        }
     }
 
     #[test]
