@@ -173,16 +173,19 @@ struct NearestGrid {
 }
 
 impl NearestGrid {
-    /// Cells of side `cell` covering `pts` (at least one) grown by `reach`
-    /// (both positive, in the points' units); `None` if that would take
-    /// more than `max_cells` cells.
+    /// Cells of side `cell` covering `pts` (at least one, all finite)
+    /// grown by `reach` (both positive, in the points' units); `None` if
+    /// that would take more than `max_cells` cells.
     fn new(pts: &[Point3<f64>], cell: f64, reach: f64, max_cells: usize) -> Option<NearestGrid> {
         if !(cell > 0.0 && reach > 0.0 && cell.is_finite() && reach.is_finite()) {
             return None;
         }
         let (lo, hi) = pts.iter().fold((pts[0], pts[0]), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
-        let origin = lo - Vector3::repeat(reach);
-        let extent = hi - lo + Vector3::repeat(2.0 * reach);
+        // A cell beyond the reach, so that a query outside the grid is
+        // farther than the reach from every point even after rounding.
+        let margin = reach + cell;
+        let origin = lo - Vector3::repeat(margin);
+        let extent = hi - lo + Vector3::repeat(2.0 * margin);
         let dims = [0, 1, 2].map(|a| ((extent[a] / cell).ceil() as usize).max(1));
         let count = dims[0].checked_mul(dims[1])?.checked_mul(dims[2])?;
         if count > max_cells {
@@ -199,11 +202,11 @@ impl NearestGrid {
         let mut squared = vec![f64::INFINITY; count];
         let mut owner = vec![u32::MAX; count];
         for (i, p) in pts.iter().enumerate() {
-            if let Some(k) = grid.index_of(p) {
-                if owner[k] == u32::MAX {
-                    squared[k] = 0.0;
-                    owner[k] = i as u32;
-                }
+            // Every point must own a cell, or the bounds would not hold.
+            let k = grid.index_of(p)?;
+            if owner[k] == u32::MAX {
+                squared[k] = 0.0;
+                owner[k] = i as u32;
             }
         }
         let strides = [1, dims[0], dims[0] * dims[1]];
