@@ -148,12 +148,13 @@ pub fn barycentric_areas(mesh: &TriMesh) -> Vec<f64> {
 /// Axis-aligned bounding box of the vertex positions: `(min, max)`, or
 /// `None` for a mesh without vertices.
 pub fn bounding_box(mesh: &TriMesh) -> Option<(Point3<f64>, Point3<f64>)> {
-    let first = *mesh.positions.first()?;
-    Some(
-        mesh.positions
-            .iter()
-            .fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))),
-    )
+    points_bounding_box(&mesh.positions)
+}
+
+/// Axis-aligned bounding box of `points`: `(min, max)`, or `None` for none.
+pub fn points_bounding_box(points: &[Point3<f64>]) -> Option<(Point3<f64>, Point3<f64>)> {
+    let first = *points.first()?;
+    Some(points.iter().fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
 }
 
 /// Mean length of the undirected edges (each edge counted once); 0 for a mesh without edges.

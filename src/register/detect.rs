@@ -633,10 +633,8 @@ pub fn detect_landmarks(
     let refine_scan = all.every(options.refine_points);
 
     // 1. Units from the extents (bounding-box diagonals).
-    let diagonal = |pts: &[Point3<f64>]| {
-        let (lo, hi) = pts.iter().fold((pts[0], pts[0]), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
-        (hi - lo).norm()
-    };
+    let diagonal =
+        |pts: &[Point3<f64>]| crate::mesh::geometry::points_bounding_box(pts).map_or(0.0, |(lo, hi)| (hi - lo).norm());
     let ratio = diagonal(&all.points) / diagonal(tpos);
     if !(ratio.is_finite() && ratio > 0.0) {
         return Err(RegisterError::NoFace { score: 0.0 });

@@ -180,7 +180,7 @@ impl NearestGrid {
         if !(cell > 0.0 && reach > 0.0 && cell.is_finite() && reach.is_finite()) {
             return None;
         }
-        let (lo, hi) = pts.iter().fold((pts[0], pts[0]), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+        let (lo, hi) = crate::mesh::geometry::points_bounding_box(pts)?;
         // A cell beyond the reach, so that a query outside the grid is
         // farther than the reach from every point even after rounding.
         let margin = reach + cell;
@@ -203,7 +203,7 @@ impl NearestGrid {
         let mut owner = vec![u32::MAX; count];
         for (i, p) in pts.iter().enumerate() {
             // Every point must own a cell, or the bounds would not hold.
-            let k = grid.index_of(p)?;
+            let k = grid.flat(grid.cell_of(p)?);
             if owner[k] == u32::MAX {
                 squared[k] = 0.0;
                 owner[k] = i as u32;
@@ -243,8 +243,8 @@ impl NearestGrid {
         Some(grid)
     }
 
-    /// The flat index of the cell holding `q`, if any.
-    fn index_of(&self, q: &Point3<f64>) -> Option<usize> {
+    /// The coordinates of the cell holding `q`, if any.
+    fn cell_of(&self, q: &Point3<f64>) -> Option<[usize; 3]> {
         let mut k = [0usize; 3];
         for a in 0..3 {
             let t = (q[a] - self.origin[a]) / self.cell;
@@ -253,19 +253,21 @@ impl NearestGrid {
             }
             k[a] = t as usize;
         }
-        Some(k[0] + self.dims[0] * (k[1] + self.dims[1] * k[2]))
+        Some(k)
+    }
+
+    /// The index in `nearest` of the cell at `k`.
+    fn flat(&self, k: [usize; 3]) -> usize {
+        k[0] + self.dims[0] * (k[1] + self.dims[1] * k[2])
     }
 
     /// For `q` within the grid: a lower bound on its distance to the
     /// points, and a point (maybe not the nearest). `None` outside the
     /// grid, where every point lies farther than the reach.
     fn bound(&self, q: &Point3<f64>) -> Option<(f64, u32)> {
-        let k = self.index_of(q)?;
-        let (o, centres) = self.nearest[k];
-        let x = k % self.dims[0];
-        let y = (k / self.dims[0]) % self.dims[1];
-        let z = k / (self.dims[0] * self.dims[1]);
-        let centre = self.origin + Vector3::new(x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5) * self.cell;
+        let k = self.cell_of(q)?;
+        let (o, centres) = self.nearest[self.flat(k)];
+        let centre = self.origin + Vector3::new(k[0] as f64 + 0.5, k[1] as f64 + 0.5, k[2] as f64 + 0.5) * self.cell;
         // A point lies within half a diagonal of its cell's centre, and q of its own.
         let lower = centres - 0.5 * self.cell * 3f64.sqrt() - (q - centre).norm();
         Some((lower, o))
@@ -413,14 +415,15 @@ mod tests {
         let grid = NearestGrid::new(&pts, 0.4, 1.0, 1 << 20).unwrap();
         let [nx, ny, _] = grid.dims;
         let coords = |k: usize| Vector3::new((k % nx) as f64, ((k / nx) % ny) as f64, (k / (nx * ny)) as f64);
-        let occupied: Vec<usize> = pts.iter().map(|p| grid.index_of(p).unwrap()).collect();
+        let cell = |p: &Point3<f64>| grid.flat(grid.cell_of(p).unwrap());
+        let occupied: Vec<usize> = pts.iter().map(cell).collect();
         for (k, &(owner, distance)) in grid.nearest.iter().enumerate() {
             let best = occupied
                 .iter()
                 .map(|&o| (coords(o) - coords(k)).norm() * grid.cell)
                 .fold(f64::INFINITY, f64::min);
             assert!((distance - best).abs() < 1e-9, "cell {k}: {distance} against {best}");
-            let from_owner = (coords(grid.index_of(&pts[owner as usize]).unwrap()) - coords(k)).norm() * grid.cell;
+            let from_owner = (coords(cell(&pts[owner as usize])) - coords(k)).norm() * grid.cell;
             assert!(
                 (from_owner - best).abs() < 1e-9,
                 "cell {k}: its point is not in a nearest cell"
