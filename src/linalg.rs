@@ -184,10 +184,20 @@ fn dense_par() -> faer::Par {
 }
 
 /// `aᵀ b` (a: m × k, b: m × l), the Gram-type product of least squares.
-pub fn gram_product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> faer::Mat<f64> {
-    let mut out = faer::Mat::<f64>::zeros(a.ncols(), b.ncols());
+pub fn gram_product<T: faer::traits::ComplexField + Copy>(
+    a: faer::MatRef<'_, T>,
+    b: faer::MatRef<'_, T>,
+) -> faer::Mat<T> {
+    let mut out = faer::Mat::<T>::zeros(a.ncols(), b.ncols());
     crate::parallel::install(|| {
-        faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, a.transpose(), b, 1.0, dense_par())
+        faer::linalg::matmul::matmul(
+            out.as_mut(),
+            faer::Accum::Replace,
+            a.transpose(),
+            b,
+            T::one_impl(),
+            dense_par(),
+        )
     });
     out
 }
@@ -217,10 +227,10 @@ pub fn self_gram<T: faer::traits::ComplexField + Copy + Into<f64>>(a: faer::MatR
 }
 
 /// `a b` on the library's pool.
-pub fn product(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> faer::Mat<f64> {
-    let mut out = faer::Mat::<f64>::zeros(a.nrows(), b.ncols());
+pub fn product<T: faer::traits::ComplexField + Copy>(a: faer::MatRef<'_, T>, b: faer::MatRef<'_, T>) -> faer::Mat<T> {
+    let mut out = faer::Mat::<T>::zeros(a.nrows(), b.ncols());
     crate::parallel::install(|| {
-        faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, a, b, 1.0, dense_par())
+        faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, a, b, T::one_impl(), dense_par())
     });
     out
 }

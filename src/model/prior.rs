@@ -874,7 +874,7 @@ impl<'a> PriorFitBasis<'a> {
                         let n = inv.apply_vector(&c.normal) * c.weight.sqrt();
                         let (bx, by, bz) = level.block(row, k);
                         for (o, ((x, y), z)) in out.iter_mut().zip(bx.iter().zip(by).zip(bz)) {
-                            *o = (n.x * x + n.y * y + n.z * z) as f32;
+                            *o = (n.x * f64::from(*x) + n.y * f64::from(*y) + n.z * f64::from(*z)) as f32;
                         }
                     })
             });
@@ -893,17 +893,23 @@ impl<'a> PriorFitBasis<'a> {
                 let (bx, by, bz) = level.block(slot[v], k);
                 for i in 0..k {
                     for j in 0..k {
-                        normal[(i, j)] -= lm_weight * (bx[i] * bx[j] + by[i] * by[j] + bz[i] * bz[j]);
+                        let dot = f64::from(bx[i]) * f64::from(bx[j])
+                            + f64::from(by[i]) * f64::from(by[j])
+                            + f64::from(bz[i]) * f64::from(bz[j]);
+                        normal[(i, j)] -= lm_weight * dot;
                     }
                 }
             }
             // Bᵀ w as one product.
-            let w_flat: Vec<f64> = w_res.iter().flat_map(|g| [g.x, g.y, g.z]).collect();
+            let w_flat: Vec<f32> = w_res
+                .iter()
+                .flat_map(|g| [g.x as f32, g.y as f32, g.z as f32])
+                .collect();
             let bt_w = crate::linalg::gram_product(
                 level.modes(k),
                 faer::MatRef::from_column_major_slice(&w_flat, w_flat.len(), 1),
             );
-            let rhs = DVector::<f64>::from_fn(k, |j, _| bt_w[(j, 0)]);
+            let rhs = DVector::<f64>::from_fn(k, |j, _| f64::from(bt_w[(j, 0)]));
             for j in 0..k {
                 let prior_sd = if j < kid {
                     1.0
@@ -1054,7 +1060,11 @@ struct Level {
     slot: std::collections::HashMap<usize, usize>,
     /// The modes at the sample, `3|S| × k`, row-major: the three rows of a
     /// sample vertex are contiguous, as every per-vertex product wants them.
-    rows: Vec<f64>,
+    /// In f32, as the prior's modes are stored: each iteration reads B three
+    /// times (P's rows, Bᵀw, B x), 15 MB in f64 at the fine sample, and half
+    /// of that is less time waiting on memory (facebench: the same dev error
+    /// to 0.3 µm with and without landmarks).
+    rows: Vec<f32>,
     btb: faer::Mat<f64>,
     lm_gram: faer::Mat<f64>,
 }
@@ -1130,9 +1140,9 @@ impl Level {
             }
         }
         let lm_gram = crate::linalg::self_gram(lm_rows.as_ref());
-        let rows: Vec<f64> = (0..b.nrows())
+        let rows: Vec<f32> = (0..b.nrows())
             .flat_map(|r| (0..k).map(move |j| (r, j)))
-            .map(|(r, j)| b[(r, j)])
+            .map(|(r, j)| b[(r, j)] as f32)
             .collect();
         Level {
             sample,
@@ -1144,23 +1154,25 @@ impl Level {
     }
 
     /// The x, y and z rows of B (each of `k` modes) at sample vertex `row`.
-    fn block(&self, row: usize, k: usize) -> (&[f64], &[f64], &[f64]) {
+    fn block(&self, row: usize, k: usize) -> (&[f32], &[f32], &[f32]) {
         let (bx, rest) = self.rows[3 * row * k..3 * (row + 1) * k].split_at(k);
         let (by, bz) = rest.split_at(k);
         (bx, by, bz)
     }
 
     /// B as a `3|S| × k` matrix (row-major).
-    fn modes(&self, k: usize) -> faer::MatRef<'_, f64> {
+    fn modes(&self, k: usize) -> faer::MatRef<'_, f32> {
         faer::MatRef::from_row_major_slice(&self.rows, self.rows.len() / k.max(1), k)
     }
 
     /// `B x`: the displacement from the mean at each sample vertex (one product).
     fn displacement(&self, x: &DVector<f64>) -> Vec<nalgebra::Vector3<f64>> {
         let k = x.len();
-        let bx = crate::linalg::product(self.modes(k), faer::MatRef::from_column_major_slice(x.as_slice(), k, 1));
+        let x: Vec<f32> = x.iter().map(|&v| v as f32).collect();
+        let bx = crate::linalg::product(self.modes(k), faer::MatRef::from_column_major_slice(&x, k, 1));
+        let at = |i: usize| f64::from(bx[(i, 0)]);
         (0..self.sample.len())
-            .map(|r| nalgebra::Vector3::new(bx[(3 * r, 0)], bx[(3 * r + 1, 0)], bx[(3 * r + 2, 0)]))
+            .map(|r| nalgebra::Vector3::new(at(3 * r), at(3 * r + 1), at(3 * r + 2)))
             .collect()
     }
 }
