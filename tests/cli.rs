@@ -413,7 +413,7 @@ fn register_reports_the_schedule_its_prior_calls_for() {
         let r = register(prior);
         assert_eq!(r["used_prior"], used, "--prior {prior}");
         assert_eq!(r["schedule"], schedule, "--prior {prior}");
-        // The plain method's schedule runs 8 stages, the prior path's 3.
+        // The plain method's schedule runs 8 stages, the prior path's 2.
         let stages = r["iterations"]
             .as_array()
             .unwrap()
@@ -423,7 +423,7 @@ fn register_reports_the_schedule_its_prior_calls_for() {
             .len();
         assert_eq!(
             stages,
-            if schedule == "with_prior" { 3 } else { 8 },
+            if schedule == "with_prior" { 2 } else { 8 },
             "--prior {prior}: {r}"
         );
     }

@@ -288,7 +288,7 @@ fn registration_options_defaults() -> mf_registration_options {
 
 /// Initialises `options` (`struct_size`: `sizeof(mf_registration_options)` in the caller's header) with the defaults: prior on, the library's stage schedule for the path
 /// taken (stiffness, stages, iterations per stage and neck plane 0 or negative; with a
-/// prior of at least 30 identity modes: stiffness 300, 30 and 3 in 3 stages of 3
+/// prior of at least 30 identity modes: stiffness 100 and 3 in 2 stages of 5
 /// iterations, neck plane on; without one, or with a prior of fewer modes such as a model
 /// built from a few registrations: 10000 to 3 in 8 stages of 5 iterations, neck plane
 /// off), back-of-head shell on, mouth

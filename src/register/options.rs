@@ -49,11 +49,14 @@ impl Schedule {
     /// proportions, placed by the landmarks, so the fit starts fairly loose,
     /// the landmarks are light (annotations carry millimetres of noise that
     /// drag vertices sideways) and the neck plane spanned by the instance is
-    /// the person's.
+    /// the person's. Two stages of five iterations: each stage costs a
+    /// factorisation, and after today's prior fit a third stage no longer
+    /// pays for it (facebench, same error to 0.1 µm on dev and its held-out
+    /// seeds, 0.09 s less a case; docs/tuning.md).
     pub fn with_prior() -> Schedule {
         Schedule {
-            stiffness: vec![300.0, 30.0, 3.0],
-            iterations_per_stage: 3,
+            stiffness: vec![100.0, 3.0],
+            iterations_per_stage: 5,
             landmark_weight: [1.0, 0.1],
             robust_scale: 1.0,
             neck_plane: true,
