@@ -1127,23 +1127,19 @@ impl Level {
                 }
             }
         }
-        // Fixed parts of the normal equations: BᵀB (the weak point-to-point
-        // pull acts on every sample vertex) and Σ B_lᵀ B_l over the landmark rows.
-        let btb = crate::linalg::self_gram(faer::Mat::<f32>::from_fn(b.nrows(), k, |r, j| b[(r, j)] as f32).as_ref());
-        let mut lm_rows = faer::Mat::<f64>::zeros(3 * lm_vertices.len(), k);
-        for (i, v) in lm_vertices.iter().enumerate() {
-            let r = slot[v];
-            for j in 0..k {
-                for c in 0..3 {
-                    lm_rows[(3 * i + c, j)] = b[(3 * r + c, j)];
-                }
-            }
-        }
-        let lm_gram = crate::linalg::self_gram(lm_rows.as_ref());
         let rows: Vec<f32> = (0..b.nrows())
             .flat_map(|r| (0..k).map(move |j| (r, j)))
             .map(|(r, j)| b[(r, j)] as f32)
             .collect();
+        // Fixed parts of the normal equations, from the f32 rows the
+        // iterations read (the fit subtracts an inactive landmark's rows
+        // from lm_gram): BᵀB (the weak point-to-point pull acts on every
+        // sample vertex) and Σ B_lᵀ B_l over the landmark rows.
+        let btb = crate::linalg::self_gram(faer::MatRef::from_row_major_slice(&rows, b.nrows(), k));
+        let lm_rows = faer::Mat::<f64>::from_fn(3 * lm_vertices.len(), k, |i, j| {
+            f64::from(rows[(3 * slot[&lm_vertices[i / 3]] + i % 3) * k + j])
+        });
+        let lm_gram = crate::linalg::self_gram(lm_rows.as_ref());
         Level {
             sample,
             slot,

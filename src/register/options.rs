@@ -50,9 +50,9 @@ impl Schedule {
     /// the landmarks are light (annotations carry millimetres of noise that
     /// drag vertices sideways) and the neck plane spanned by the instance is
     /// the person's. Two stages of five iterations: each stage costs a
-    /// factorisation, and after today's prior fit a third stage no longer
-    /// pays for it (facebench, same error to 0.1 µm on dev and its held-out
-    /// seeds, 0.09 s less a case; docs/tuning.md).
+    /// factorisation, and after the prior fit a third stage no longer pays
+    /// for it (facebench with landmarks: the same error to 0.2 µm on dev and
+    /// its held-out seeds, 0.09 s less a case; docs/tuning.md).
     pub fn with_prior() -> Schedule {
         Schedule {
             stiffness: vec![100.0, 3.0],
