@@ -11,7 +11,7 @@ use morphface::model::prior::ShapePrior;
 use morphface::register::align::align;
 use morphface::register::clean::prepare_scan;
 use morphface::register::constraints::Constraints;
-use morphface::register::fit::{FitProblem, Smoothness, analyse_system, fit};
+use morphface::register::fit::{FitProblem, Smoothness, SystemPlan, fit};
 use morphface::register::metrics::{MeasureInput, measure};
 use morphface::register::start::start_shape;
 use morphface::register::{RegisterError, RegistrationInput, RegistrationOptions, ScanLandmarks, Timings, register};
@@ -245,8 +245,9 @@ fn the_stages_by_hand_are_the_registration() {
     // The system analysed on the aligned template's topology before the
     // start shape existed: its pattern is the start shape's, so the fit
     // refactorises it instead of analysing again.
-    let smoothness = Smoothness::new(&mesh).unwrap();
-    let mut analysed = analyse_system(&a.mesh).expect("the template's system is analysed");
+    let plan = SystemPlan::new(&a.mesh).unwrap();
+    let smoothness = Smoothness::new(&plan.gram, &mesh).unwrap();
+    let mut analysed = plan.solver.expect("the template's system is analysed");
     let dim = smoothness.dtd.rows();
     analysed
         .refactorise(&(&smoothness.dtd + &sprs::CsMat::<f64>::eye(dim)))

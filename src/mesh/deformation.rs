@@ -60,19 +60,13 @@ impl DeformationGradient {
         let mut trip = TriMat::with_capacity((3 * f, n + f), 12 * f);
         let mut template_columns = Vec::with_capacity(f);
         for (t, tri) in template.triangles.iter().enumerate() {
-            let p = template.triangle_points(t);
-            let col = normal_column(&p, column);
-            let v = Matrix3::from_columns(&[p[1] - p[0], p[2] - p[0], col]);
-            let w = v.try_inverse().filter(|w| w.iter().all(|x| x.is_finite()));
-            let Some(w) = w else {
-                return Err(MeshError::DegenerateTriangle { triangle: t });
-            };
-            for m in 0..3 {
-                let row = 3 * t + m;
-                trip.add_triplet(row, tri[0] as usize, -(w[(0, m)] + w[(1, m)]));
-                trip.add_triplet(row, tri[1] as usize, w[(0, m)]);
-                trip.add_triplet(row, tri[2] as usize, w[(1, m)]);
-                trip.add_triplet(row, n + t, w[(2, m)]);
+            let (rows, col) = triangle_gradient(template, t, column)?;
+            for (m, row) in rows.iter().enumerate() {
+                let r = 3 * t + m;
+                for (k, &u) in tri.iter().enumerate() {
+                    trip.add_triplet(r, u as usize, row[k]);
+                }
+                trip.add_triplet(r, n + t, row[3]);
             }
             template_columns.push(col);
         }
@@ -82,6 +76,25 @@ impl DeformationGradient {
             column,
         })
     }
+}
+
+/// Row `m` of triangle `t`'s gradient `T = [ṽ1 - ṽ0, ṽ2 - ṽ0, n̄] V⁻¹` as
+/// coefficients of `[ṽ0, ṽ1, ṽ2, n̄]` (`W = V⁻¹`: `-(W0m + W1m), W0m, W1m,
+/// W2m`), one row per `m`, with the template column `s n`.
+fn triangle_gradient(
+    mesh: &TriMesh,
+    t: usize,
+    column: NormalColumn,
+) -> Result<([[f64; 4]; 3], Vector3<f64>), MeshError> {
+    let p = mesh.triangle_points(t);
+    let col = normal_column(&p, column);
+    let v = Matrix3::from_columns(&[p[1] - p[0], p[2] - p[0], col]);
+    let w = v.try_inverse().filter(|w| w.iter().all(|x| x.is_finite()));
+    let Some(w) = w else {
+        return Err(MeshError::DegenerateTriangle { triangle: t });
+    };
+    let rows = [0, 1, 2].map(|m| [-(w[(0, m)] + w[(1, m)]), w[(0, m)], w[(1, m)], w[(2, m)]]);
+    Ok((rows, col))
 }
 
 /// The smoothness operator `D = E G` of Chu et al. (eq. 5): for every pair of
@@ -110,6 +123,180 @@ pub fn deformation_smoothness(template: &TriMesh, gradient: &DeformationGradient
     }
     let e: CsMat<f64> = e.to_csr();
     &e * &gradient.operator
+}
+
+/// `DᵀD` of [`deformation_smoothness`]'s `D` for [`NormalColumn::SqrtDoubleArea`],
+/// assembled pair by pair. Through sparse products (`E G`, then `DᵀD`) it took
+/// 0.075 s of every registration on the 9,409-vertex ICT template; summing
+/// each pair's 6 × 6 block into a pattern built beforehand takes a few
+/// milliseconds. The pattern depends on the topology alone: build it once
+/// ([`SmoothnessGram::new`], which can run while a scan is being prepared),
+/// then fill it for any shape of that topology ([`SmoothnessGram::values`]).
+///
+/// The pattern holds every diagonal entry (explicit zeros where no pair
+/// reaches an unknown), so adding a diagonal keeps it.
+pub struct SmoothnessGram {
+    vertices: usize,
+    triangles: Vec<[u32; 3]>,
+    /// Triangles sharing a manifold edge, the smaller index first.
+    pairs: Vec<[u32; 2]>,
+    /// Per pair, the local unknown each of its eight coefficients
+    /// `[a0, a1, a2, n̄a, b0, b1, b2, n̄b]` adds to (shared corners merge).
+    local: Vec<[u8; 8]>,
+    /// Per pair, its count of distinct unknowns `k` and where its `k × k`
+    /// block starts in `slots`.
+    block: Vec<(u8, u32)>,
+    /// Positions in the CSR value array of every pair's block, row-major.
+    slots: Vec<u32>,
+    indptr: Vec<usize>,
+    indices: Vec<usize>,
+    /// Position of each diagonal entry in the value array.
+    diagonal: Vec<usize>,
+}
+
+impl SmoothnessGram {
+    /// The pattern for `mesh`'s topology (positions unused but for their count).
+    pub fn new(mesh: &TriMesh) -> Result<SmoothnessGram, MeshError> {
+        mesh.validate_allow_empty()?;
+        let (n, f) = (mesh.vertex_count(), mesh.triangle_count());
+        let edges = Edges::new(mesh);
+        let neighbors = triangle_neighbors(mesh, &edges);
+        let mut pairs = Vec::new();
+        for (t, nb) in neighbors.iter().enumerate() {
+            for &g in nb {
+                if g != u32::MAX && (g as usize) > t {
+                    pairs.push([t as u32, g]);
+                }
+            }
+        }
+        let unknowns = |[a, b]: [u32; 2]| {
+            let (ta, tb) = (mesh.triangles[a as usize], mesh.triangles[b as usize]);
+            [ta[0], ta[1], ta[2], n as u32 + a, tb[0], tb[1], tb[2], n as u32 + b]
+        };
+        // Distinct unknowns of each pair, and which of them each coefficient is.
+        let mut local = Vec::with_capacity(pairs.len());
+        let mut distinct: Vec<Vec<u32>> = Vec::with_capacity(pairs.len());
+        for &pair in &pairs {
+            let raw = unknowns(pair);
+            let mut set: Vec<u32> = Vec::with_capacity(8);
+            let mut map = [0u8; 8];
+            for (k, &u) in raw.iter().enumerate() {
+                let at = set.iter().position(|&x| x == u).unwrap_or_else(|| {
+                    set.push(u);
+                    set.len() - 1
+                });
+                map[k] = at as u8;
+            }
+            local.push(map);
+            distinct.push(set);
+        }
+        // Rows: every unknown a pair couples with, and the diagonal.
+        let dim = n + f;
+        let mut rows: Vec<Vec<usize>> = (0..dim).map(|i| vec![i]).collect();
+        for set in &distinct {
+            for &i in set {
+                rows[i as usize].extend(set.iter().map(|&j| j as usize));
+            }
+        }
+        let mut indptr = Vec::with_capacity(dim + 1);
+        let mut indices = Vec::new();
+        indptr.push(0);
+        for row in &mut rows {
+            row.sort_unstable();
+            row.dedup();
+            indices.extend_from_slice(row);
+            indptr.push(indices.len());
+        }
+        let find = |i: usize, j: usize| {
+            let row = &indices[indptr[i]..indptr[i + 1]];
+            indptr[i] + row.binary_search(&j).expect("in the pattern by construction")
+        };
+        let diagonal: Vec<usize> = (0..dim).map(|i| find(i, i)).collect();
+        let mut block = Vec::with_capacity(pairs.len());
+        let mut slots = Vec::new();
+        for set in &distinct {
+            block.push((set.len() as u8, slots.len() as u32));
+            for &i in set {
+                for &j in set {
+                    slots.push(find(i as usize, j as usize) as u32);
+                }
+            }
+        }
+        Ok(SmoothnessGram {
+            vertices: n,
+            triangles: mesh.triangles.clone(),
+            pairs,
+            local,
+            block,
+            slots,
+            indptr,
+            indices,
+            diagonal,
+        })
+    }
+
+    /// `DᵀD` at `shape`, which must have the topology the pattern was built
+    /// for. Fails on a degenerate triangle, as [`DeformationGradient::new`].
+    pub fn values(&self, shape: &TriMesh) -> Result<CsMat<f64>, MeshError> {
+        if shape.vertex_count() != self.vertices || shape.triangles != self.triangles {
+            return Err(MeshError::Invalid(
+                "the shape's topology is not the one the smoothness pattern was built for".into(),
+            ));
+        }
+        let rows = (0..self.triangles.len())
+            .map(|t| triangle_gradient(shape, t, NormalColumn::SqrtDoubleArea).map(|(r, _)| r))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut values = vec![0.0; self.indices.len()];
+        for (p, &[a, b]) in self.pairs.iter().enumerate() {
+            let (k, start) = self.block[p];
+            let k = k as usize;
+            let map = &self.local[p];
+            // The pair's three rows of D, merged onto its distinct unknowns;
+            // their outer products summed into the k × k block.
+            let mut block = [[0.0; 8]; 8];
+            for m in 0..3 {
+                let mut r = [0.0; 8];
+                for c in 0..4 {
+                    r[map[c] as usize] += rows[a as usize][m][c];
+                    r[map[4 + c] as usize] -= rows[b as usize][m][c];
+                }
+                for i in 0..k {
+                    for j in 0..k {
+                        block[i][j] += r[i] * r[j];
+                    }
+                }
+            }
+            let slots = &self.slots[start as usize..start as usize + k * k];
+            for i in 0..k {
+                for j in 0..k {
+                    values[slots[i * k + j] as usize] += block[i][j];
+                }
+            }
+        }
+        let dim = self.indptr.len() - 1;
+        Ok(CsMat::new(
+            (dim, dim),
+            self.indptr.clone(),
+            self.indices.clone(),
+            values,
+        ))
+    }
+
+    /// The pattern alone, every entry 1 (for a symbolic analysis).
+    pub fn pattern(&self) -> CsMat<f64> {
+        let dim = self.indptr.len() - 1;
+        CsMat::new(
+            (dim, dim),
+            self.indptr.clone(),
+            self.indices.clone(),
+            vec![1.0; self.indices.len()],
+        )
+    }
+
+    /// Position of each diagonal entry in the value array of [`values`](Self::values).
+    pub fn diagonal(&self) -> &[usize] {
+        &self.diagonal
+    }
 }
 
 #[cfg(test)]
@@ -169,6 +356,49 @@ mod tests {
         let z = unknowns(&moved, &g.template_columns, 2);
         let energy: f64 = apply(&d, &z).iter().map(|r| r * r).sum();
         assert!(energy > 0.1);
+    }
+
+    /// Checks the pair-by-pair Gram matrix of `mesh` against the sparse
+    /// products `(E G)ᵀ (E G)`, entry by entry over both patterns.
+    fn assert_gram_matches(gram: &SmoothnessGram, mesh: &TriMesh) {
+        let g = DeformationGradient::new(mesh, NormalColumn::SqrtDoubleArea).unwrap();
+        let d = deformation_smoothness(mesh, &g);
+        let expected: CsMat<f64> = &d.transpose_view().to_csr() * &d;
+        let got = gram.values(mesh).unwrap();
+        let scale = expected.data().iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for (&e, (i, j)) in expected.iter() {
+            let g = got.get(i, j).expect("every entry of the product is in the pattern");
+            assert!((e - g).abs() <= 1e-12 * scale, "({i}, {j}): {e} against {g}");
+        }
+        for (&g, (i, j)) in got.iter() {
+            assert!(
+                expected.get(i, j).is_some() || g.abs() <= 1e-12 * scale,
+                "({i}, {j}): {g}"
+            );
+        }
+        for (i, &at) in gram.diagonal().iter().enumerate() {
+            let row = got.indptr().outer_inds_sz(i);
+            assert!(row.contains(&at) && got.indices()[at] == i);
+        }
+    }
+
+    #[test]
+    fn gram_matches_the_sparse_product() {
+        // A curved grid with a hole's worth of boundary, and a shape of it.
+        let mut m = grid(6, |x, y| 0.4 * (1.3 * x).sin() * (0.7 * y).cos());
+        m.triangles.remove(17);
+        let gram = SmoothnessGram::new(&m).unwrap();
+        let mut shape = m.clone();
+        for (i, p) in shape.positions.iter_mut().enumerate() {
+            p.z += 0.05 * (i as f64).sin();
+        }
+        assert_gram_matches(&gram, &m);
+        assert_gram_matches(&gram, &shape);
+        let other = grid(5, |_, _| 0.0);
+        assert!(matches!(gram.values(&other), Err(MeshError::Invalid(_))));
+        // The bundled ICT template: 9,409 vertices, ears, eye and mouth holes.
+        let ict = crate::io::read_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/data/template/ict_neutral.ply")).unwrap();
+        assert_gram_matches(&SmoothnessGram::new(&ict).unwrap(), &ict);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use super::template::Template;
 use super::{IterationLog, RegisterError, Timings};
 use crate::linalg::{SolveError, SpdSolver};
 use crate::mesh::TriMesh;
-use crate::mesh::deformation::{DeformationGradient, NormalColumn, deformation_smoothness, normal_column};
+use crate::mesh::deformation::{NormalColumn, SmoothnessGram, normal_column};
 use crate::mesh::geometry::{NormalWeighting, vertex_normals};
 use crate::mesh::resample::mean_edge_length_estimate;
 use crate::schedule::{geometric, linear, progress};
@@ -17,7 +17,7 @@ use crate::spatial::SurfaceIndex;
 use crate::spatial::correspondence::{self, Correspondence, DistanceLimit, RobustWeight, Status, Target};
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
-use sprs::{CsMat, TriMat};
+use sprs::CsMat;
 use std::time::Instant;
 
 /// NICP's stiffness relative to the Laplacian method's for the same schedule:
@@ -27,32 +27,38 @@ const NICP_STIFFNESS_SCALE: f64 = 1000.0;
 /// The smoothness operator of the Laplacian method, fixed for the whole fit.
 pub struct Smoothness {
     /// `DᵀD`, D the difference of deformation gradients across edges, over
-    /// the unknowns `[v; n̄]`.
+    /// the unknowns `[v; n̄]`; its pattern holds the whole diagonal.
     pub dtd: CsMat<f64>,
+    /// Position of each diagonal entry in `dtd`'s values.
+    diagonal: Vec<usize>,
 }
 
 impl Smoothness {
-    /// The operator of `start` (the template's topology at the start shape).
-    pub fn new(start: &TriMesh) -> Result<Smoothness, RegisterError> {
-        let gradient =
-            DeformationGradient::new(start, NormalColumn::SqrtDoubleArea).map_err(RegisterError::Template)?;
-        let d = deformation_smoothness(start, &gradient);
+    /// The operator at `start` (the template's topology at the start shape),
+    /// on the pattern `gram` built for that topology.
+    pub fn new(gram: &SmoothnessGram, start: &TriMesh) -> Result<Smoothness, RegisterError> {
         Ok(Smoothness {
-            dtd: &d.transpose_view().to_csr() * &d,
+            dtd: gram.values(start).map_err(RegisterError::Template)?,
+            diagonal: gram.diagonal().to_vec(),
         })
     }
 }
 
-/// The fill-reducing analysis of the Laplacian method's system matrix for
-/// `mesh`'s topology (its values come later, at the start shape): the
-/// pattern of `DᵀD` plus the diagonal. `None` where the template has no
-/// deformation gradients (degenerate triangles); the fit then analyses the
-/// matrix itself and reports why it fails.
-pub fn analyse_system(mesh: &TriMesh) -> Option<SpdSolver> {
-    let pattern = Smoothness::new(mesh).ok()?.dtd;
-    let dim = pattern.rows();
-    let identity: CsMat<f64> = CsMat::eye(dim);
-    SpdSolver::analyse(&(&pattern + &identity)).ok()
+/// What the Laplacian method's system needs from the template's topology
+/// alone, made before the start shape is known: the pattern of `DᵀD` and
+/// the fill-reducing analysis of the system on it (`None` if it failed: the
+/// fit then analyses the matrix itself and reports why it fails).
+pub struct SystemPlan {
+    pub gram: SmoothnessGram,
+    pub solver: Option<SpdSolver>,
+}
+
+impl SystemPlan {
+    pub fn new(mesh: &TriMesh) -> Result<SystemPlan, RegisterError> {
+        let gram = SmoothnessGram::new(mesh).map_err(RegisterError::Template)?;
+        let solver = SpdSolver::analyse(&gram.pattern()).ok();
+        Ok(SystemPlan { gram, solver })
+    }
 }
 
 /// What the fit holds the template to.
@@ -84,7 +90,7 @@ pub struct Fitted {
 
 /// Fits `mesh` (at the start shape) to the scan, calling `tick` after every
 /// iteration (an error from it stops the fit). `analysed`: the system's
-/// analysis from [`analyse_system`], when it was made beforehand.
+/// analysis from [`SystemPlan`], when it was made beforehand.
 pub fn fit(
     problem: &FitProblem,
     mesh: &TriMesh,
@@ -206,16 +212,12 @@ pub fn fit(
                     // A = α ē² DᵀD + diag([w + ε; β]); ε keeps A definite where nothing pins a vertex.
                     let eps = 1e-6 * alpha;
                     if !factorised_stage {
-                        let mut diag = TriMat::new((n + f, n + f));
-                        for i in 0..n {
-                            diag.add_triplet(i, i, w[i] + eps);
+                        // The pattern (DᵀD's, which holds the diagonal) is fixed: one symbolic analysis.
+                        let mut a_mat = smoothness.dtd.map(|x| x * alpha * edge * edge);
+                        let values = a_mat.data_mut();
+                        for (i, &d) in smoothness.diagonal.iter().enumerate() {
+                            values[d] += if i < n { w[i] + eps } else { options.normal_weight };
                         }
-                        for t in 0..f {
-                            diag.add_triplet(n + t, n + t, options.normal_weight);
-                        }
-                        let diag: CsMat<f64> = diag.to_csr();
-                        // The pattern (DᵀD plus a diagonal that is never zero) is fixed: one symbolic analysis.
-                        let a_mat = &smoothness.dtd.map(|x| x * alpha * edge * edge) + &diag;
                         let t = Instant::now();
                         match solver.as_mut().map(|s| s.refactorise(&a_mat)) {
                             None | Some(Err(SolveError::PatternChanged)) => solver = Some(SpdSolver::new(&a_mat)?),

@@ -48,6 +48,7 @@ pub use options::{Method, RegistrationOptions, Schedule};
 pub use template::{Regions, Template, TemplateError};
 
 use crate::linalg::SolveError;
+use crate::mesh::deformation::SmoothnessGram;
 use crate::mesh::{MeshError, TriMesh};
 use crate::model::prior::ShapePrior;
 use crate::rigid::{RigidError, Similarity};
@@ -339,7 +340,7 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
         let analysis = (concurrent && options.method == Method::Laplacian).then(|| {
             // Unwinding stops in the thread: without an analysis the fit makes its own.
             scope.spawn(|| {
-                std::panic::catch_unwind(|| fit::analyse_system(&aligned.mesh))
+                std::panic::catch_unwind(|| fit::SystemPlan::new(&aligned.mesh).ok())
                     .ok()
                     .flatten()
             })
@@ -382,7 +383,14 @@ pub fn register(input: RegistrationInput) -> Result<Registration, RegisterError>
 
     let t = Instant::now();
     let start_mesh = TriMesh::new(start.clone(), aligned.mesh.triangles.clone());
-    let smoothness = fit::Smoothness::new(&start_mesh)?;
+    let (gram, analysed) = match analysed {
+        Some(plan) => (plan.gram, plan.solver),
+        None => (
+            SmoothnessGram::new(&aligned.mesh).map_err(RegisterError::Template)?,
+            None,
+        ),
+    };
+    let smoothness = fit::Smoothness::new(&gram, &start_mesh)?;
     let constraints = constraints::Constraints::new(template, &start, scan_landmarks, aligned.iod, &options, schedule);
     timings.setup = t.elapsed().as_secs_f64();
 
