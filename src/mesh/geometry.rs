@@ -63,20 +63,34 @@ pub fn corner_angles(p: &[Point3<f64>; 3]) -> [f64; 3] {
 /// Unit vertex normals with the given weighting. Vertices without a
 /// non-degenerate incident triangle get a zero normal.
 pub fn vertex_normals(mesh: &TriMesh, weighting: NormalWeighting) -> Vec<Vector3<f64>> {
+    // Each triangle's weighted unit normal in parallel (the corner angles'
+    // atan2 are most of the cost: the registration asks for these normals
+    // every iteration), summed per vertex in triangle order as before, so
+    // the result does not depend on the thread count.
+    use rayon::prelude::*;
+    let weighted: Vec<Option<(Vector3<f64>, [f64; 3])>> = crate::parallel::install(|| {
+        (0..mesh.triangle_count())
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|t| {
+                let p = mesh.triangle_points(t);
+                let cross = triangle_cross(&p);
+                let len = cross.norm();
+                if len == 0.0 {
+                    return None;
+                }
+                let weights = match weighting {
+                    NormalWeighting::Angle => corner_angles(&p),
+                    NormalWeighting::Area => [0.5 * len; 3],
+                    NormalWeighting::Uniform => [1.0; 3],
+                };
+                Some((cross / len, weights))
+            })
+            .collect()
+    });
     let mut acc = vec![Vector3::zeros(); mesh.vertex_count()];
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        let p = mesh.triangle_points(t);
-        let cross = triangle_cross(&p);
-        let len = cross.norm();
-        if len == 0.0 {
-            continue;
-        }
-        let unit = cross / len;
-        let weights = match weighting {
-            NormalWeighting::Angle => corner_angles(&p),
-            NormalWeighting::Area => [0.5 * len; 3],
-            NormalWeighting::Uniform => [1.0; 3],
-        };
+    for (tri, w) in mesh.triangles.iter().zip(&weighted) {
+        let Some((unit, weights)) = w else { continue };
         for k in 0..3 {
             acc[tri[k] as usize] += unit * weights[k];
         }
