@@ -159,6 +159,7 @@ impl SmoothnessGram {
     pub fn new(mesh: &TriMesh) -> Result<SmoothnessGram, MeshError> {
         mesh.validate_allow_empty()?;
         let (n, f) = (mesh.vertex_count(), mesh.triangle_count());
+        let dim = n + f;
         let edges = Edges::new(mesh);
         let neighbors = triangle_neighbors(mesh, &edges);
         let mut pairs = Vec::new();
@@ -169,56 +170,87 @@ impl SmoothnessGram {
                 }
             }
         }
-        let unknowns = |[a, b]: [u32; 2]| {
-            let (ta, tb) = (mesh.triangles[a as usize], mesh.triangles[b as usize]);
-            [ta[0], ta[1], ta[2], n as u32 + a, tb[0], tb[1], tb[2], n as u32 + b]
-        };
-        // Distinct unknowns of each pair, and which of them each coefficient is.
+        // Each pair's distinct unknowns (shared corners merge), and which
+        // of them each of its eight coefficients is.
         let mut local = Vec::with_capacity(pairs.len());
-        let mut distinct: Vec<Vec<u32>> = Vec::with_capacity(pairs.len());
-        for &pair in &pairs {
-            let raw = unknowns(pair);
-            let mut set: Vec<u32> = Vec::with_capacity(8);
-            let mut map = [0u8; 8];
-            for (k, &u) in raw.iter().enumerate() {
-                let at = set.iter().position(|&x| x == u).unwrap_or_else(|| {
-                    set.push(u);
-                    set.len() - 1
+        let mut distinct: Vec<([u32; 8], u8)> = Vec::with_capacity(pairs.len());
+        for &[a, b] in &pairs {
+            let (ta, tb) = (mesh.triangles[a as usize], mesh.triangles[b as usize]);
+            let raw = [ta[0], ta[1], ta[2], n as u32 + a, tb[0], tb[1], tb[2], n as u32 + b];
+            let (mut set, mut k, mut map) = ([0u32; 8], 0usize, [0u8; 8]);
+            for (c, &u) in raw.iter().enumerate() {
+                let at = set[..k].iter().position(|&x| x == u).unwrap_or_else(|| {
+                    set[k] = u;
+                    k += 1;
+                    k - 1
                 });
-                map[k] = at as u8;
+                map[c] = at as u8;
             }
             local.push(map);
-            distinct.push(set);
+            distinct.push((set, k as u8));
         }
-        // Rows: every unknown a pair couples with, and the diagonal.
-        let dim = n + f;
-        let mut rows: Vec<Vec<usize>> = (0..dim).map(|i| vec![i]).collect();
-        for set in &distinct {
-            for &i in set {
-                rows[i as usize].extend(set.iter().map(|&j| j as usize));
+        // The pairs each unknown belongs to (CSR by counting), with its
+        // place among the pair's unknowns.
+        let mut start = vec![0usize; dim + 1];
+        for (set, k) in &distinct {
+            for &u in &set[..*k as usize] {
+                start[u as usize + 1] += 1;
             }
         }
+        for i in 0..dim {
+            start[i + 1] += start[i];
+        }
+        let mut member = vec![(0u32, 0u8); start[dim]];
+        let mut fill = start.clone();
+        for (p, (set, k)) in distinct.iter().enumerate() {
+            for (at, &u) in set[..*k as usize].iter().enumerate() {
+                member[fill[u as usize]] = (p as u32, at as u8);
+                fill[u as usize] += 1;
+            }
+        }
+        let mut block = Vec::with_capacity(pairs.len());
+        let mut offset = 0u32;
+        for (_, k) in &distinct {
+            block.push((*k, offset));
+            offset += u32::from(*k) * u32::from(*k);
+        }
+        // Row by row: the unknowns its pairs couple it with and the diagonal,
+        // sorted; then every pair's row of that unknown points into it.
         let mut indptr = Vec::with_capacity(dim + 1);
         let mut indices = Vec::new();
+        let mut diagonal = Vec::with_capacity(dim);
+        let mut slots = vec![0u32; offset as usize];
+        let mut seen = vec![usize::MAX; dim];
+        let mut position = vec![0usize; dim];
+        let mut row = Vec::new();
         indptr.push(0);
-        for row in &mut rows {
+        for i in 0..dim {
+            row.clear();
+            row.push(i);
+            seen[i] = i;
+            for &(p, _) in &member[start[i]..start[i + 1]] {
+                let (set, k) = &distinct[p as usize];
+                for &j in &set[..*k as usize] {
+                    if seen[j as usize] != i {
+                        seen[j as usize] = i;
+                        row.push(j as usize);
+                    }
+                }
+            }
             row.sort_unstable();
-            row.dedup();
-            indices.extend_from_slice(row);
+            let base = indices.len();
+            for (at, &j) in row.iter().enumerate() {
+                position[j] = base + at;
+            }
+            indices.extend_from_slice(&row);
             indptr.push(indices.len());
-        }
-        let find = |i: usize, j: usize| {
-            let row = &indices[indptr[i]..indptr[i + 1]];
-            indptr[i] + row.binary_search(&j).expect("in the pattern by construction")
-        };
-        let diagonal: Vec<usize> = (0..dim).map(|i| find(i, i)).collect();
-        let mut block = Vec::with_capacity(pairs.len());
-        let mut slots = Vec::new();
-        for set in &distinct {
-            block.push((set.len() as u8, slots.len() as u32));
-            for &i in set {
-                for &j in set {
-                    slots.push(find(i as usize, j as usize) as u32);
+            diagonal.push(position[i]);
+            for &(p, at) in &member[start[i]..start[i + 1]] {
+                let (set, k) = &distinct[p as usize];
+                let (k, at) = (*k as usize, at as usize);
+                let first = block[p as usize].1 as usize + at * k;
+                for (slot, &j) in slots[first..first + k].iter_mut().zip(&set[..k]) {
+                    *slot = position[j as usize] as u32;
                 }
             }
         }
