@@ -30,6 +30,35 @@ pub(crate) fn load_prior(
     }
 }
 
+/// The prior [`load_prior`] names, and the scan at `scan_path` read and
+/// repaired. Side by side: the built-in prior's decompression and the
+/// scan's reading and repair are each about a tenth of a second on one
+/// core. Errors come in the order they did one after the other (the
+/// prior's first).
+pub(crate) fn load_prior_and_scan(
+    which: &str,
+    template: &morphface::register::Template,
+    scan_path: &Path,
+    quiet: bool,
+) -> Result<(
+    Option<morphface::model::prior::ShapePrior>,
+    morphface::mesh::TriMesh,
+    morphface::mesh::repair::RepairReport,
+)> {
+    let (prior, scan) = std::thread::scope(|scope| {
+        let prior = scope.spawn(|| load_prior(which, template));
+        let scan = load_scan(scan_path, quiet).and_then(|mut scan| {
+            let repair =
+                morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
+            Ok((scan, repair))
+        });
+        (prior.join().unwrap_or_else(|e| std::panic::resume_unwind(e)), scan)
+    });
+    let prior = prior?;
+    let (scan, repair) = scan?;
+    Ok((prior, scan, repair))
+}
+
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn register(
     scan_path: &Path,
@@ -68,9 +97,7 @@ pub(crate) fn register(
         (Some(m), Some(l)) => Template::from_files(m, l).map_err(|e| format!("template: {e}"))?,
         _ => Template::default_ict().map_err(|e| e.to_string())?,
     };
-    let prior = load_prior(prior, &template)?;
-    let mut scan = load_scan(scan_path, matches!(output, Output::Quiet))?;
-    let repair = morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
+    let (prior, scan, repair) = load_prior_and_scan(prior, &template, scan_path, matches!(output, Output::Quiet))?;
     let given = match scan_landmarks {
         Some(path) => Some(read_scan_landmarks(path, template.landmarks.len())?),
         None => None,

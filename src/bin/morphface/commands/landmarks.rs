@@ -1,9 +1,8 @@
 //! `morphface landmarks`.
 
-use crate::registration::{load_prior, warn_if_uncertain};
-use crate::{Result, load_scan, read_scan_landmarks};
+use crate::registration::{load_prior_and_scan, warn_if_uncertain};
+use crate::{Result, read_scan_landmarks};
 use morphface::io;
-use morphface::mesh::repair::RepairOptions;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -54,12 +53,10 @@ fn landmarks_command(
         }
     }
     let template = morphface::register::Template::default_ict().map_err(|e| e.to_string())?;
-    let prior = load_prior(prior, &template)?;
     let checked = check
         .map(|path| read_scan_landmarks(path, template.landmarks.len()))
         .transpose()?;
-    let mut scan = load_scan(scan_path, false)?;
-    morphface::mesh::repair::repair(&mut scan, &RepairOptions::default()).map_err(|e| e.to_string())?;
+    let (prior, scan, _) = load_prior_and_scan(prior, &template, scan_path, false)?;
     let d = detect_landmarks(&template, prior.as_ref(), &scan, &DetectionOptions::default())
         .map_err(|e| format!("landmark detection failed: {e}"))?;
     warn_if_uncertain(&d, scan_path);
