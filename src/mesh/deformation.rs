@@ -128,8 +128,8 @@ pub fn deformation_smoothness(template: &TriMesh, gradient: &DeformationGradient
 /// `DᵀD` of [`deformation_smoothness`]'s `D` for [`NormalColumn::SqrtDoubleArea`],
 /// assembled pair by pair. Through sparse products (`E G`, then `DᵀD`) it took
 /// 0.075 s of every registration on the 9,409-vertex ICT template; summing
-/// each pair's 6 × 6 block into a pattern built beforehand takes a few
-/// milliseconds. The pattern depends on the topology alone: build it once
+/// each pair's 6 × 6 block into a pattern built beforehand takes about
+/// 0.01 s. The pattern depends on the topology alone: build it once
 /// ([`SmoothnessGram::new`], which can run while a scan is being prepared),
 /// then fill it for any shape of that topology ([`SmoothnessGram::values`]).
 ///
