@@ -97,25 +97,32 @@ fn triangle_gradient(
     Ok((rows, col))
 }
 
+/// The pairs of triangles sharing a manifold edge, the smaller index first,
+/// in triangle order: the rows of `D`, three per pair.
+fn manifold_pairs(mesh: &TriMesh) -> Vec<[u32; 2]> {
+    let neighbors = triangle_neighbors(mesh, &Edges::new(mesh));
+    let mut pairs = Vec::new();
+    for (t, nb) in neighbors.iter().enumerate() {
+        for &g in nb {
+            if g != u32::MAX && (g as usize) > t {
+                pairs.push([t as u32, g]);
+            }
+        }
+    }
+    pairs
+}
+
 /// The smoothness operator `D = E G` of Chu et al. (eq. 5): for every pair of
 /// triangles sharing a manifold edge, the difference of their deformation
 /// gradients, three rows per pair (one per column of `T`). `‖D u_c‖²` summed
 /// over c = x, y, z is zero exactly for deformations that are one affine map
 /// over each connected component. Shape `3 p × (n + f)` for `p` pairs.
 pub fn deformation_smoothness(template: &TriMesh, gradient: &DeformationGradient) -> CsMat<f64> {
-    let edges = Edges::new(template);
-    let neighbors = triangle_neighbors(template, &edges);
     let f = template.triangle_count();
-    let mut pairs = Vec::new();
-    for (t, nb) in neighbors.iter().enumerate() {
-        for &g in nb {
-            if g != u32::MAX && (g as usize) > t {
-                pairs.push((t, g as usize));
-            }
-        }
-    }
+    let pairs = manifold_pairs(template);
     let mut e = TriMat::with_capacity((3 * pairs.len(), 3 * f), 6 * pairs.len());
-    for (p, &(a, b)) in pairs.iter().enumerate() {
+    for (p, &[a, b]) in pairs.iter().enumerate() {
+        let (a, b) = (a as usize, b as usize);
         for m in 0..3 {
             e.add_triplet(3 * p + m, 3 * a + m, 1.0);
             e.add_triplet(3 * p + m, 3 * b + m, -1.0);
@@ -160,16 +167,7 @@ impl SmoothnessGram {
         mesh.validate_allow_empty()?;
         let (n, f) = (mesh.vertex_count(), mesh.triangle_count());
         let dim = n + f;
-        let edges = Edges::new(mesh);
-        let neighbors = triangle_neighbors(mesh, &edges);
-        let mut pairs = Vec::new();
-        for (t, nb) in neighbors.iter().enumerate() {
-            for &g in nb {
-                if g != u32::MAX && (g as usize) > t {
-                    pairs.push([t as u32, g]);
-                }
-            }
-        }
+        let pairs = manifold_pairs(mesh);
         // Each pair's distinct unknowns (shared corners merge), and which
         // of them each of its eight coefficients is.
         let mut local = Vec::with_capacity(pairs.len());
