@@ -16,7 +16,6 @@ use crate::schedule::{geometric, linear, progress};
 use crate::spatial::SurfaceIndex;
 use crate::spatial::correspondence::{self, Correspondence, DistanceLimit, RobustWeight, Status, Target};
 use nalgebra::{Point3, Vector3};
-use rayon::prelude::*;
 use sprs::CsMat;
 use std::time::Instant;
 
@@ -346,14 +345,7 @@ impl ScanToTemplate {
         let Ok(index) = SurfaceIndex::new(current) else {
             return;
         };
-        let hits: Vec<_> = crate::parallel::install(|| {
-            self.points
-                .par_iter()
-                .zip(&self.hints)
-                .with_min_len(256)
-                .map(|(q, &hint)| index.closest_point_hinted(q, limit, hint))
-                .collect()
-        });
+        let hits = index.closest_points_hinted(&self.points, limit, &self.hints);
         let cos_limit = rules.max_normal_angle_deg.map_or(-1.0, |a| a.to_radians().cos());
         for (k, hit) in hits.iter().enumerate() {
             let Some(hit) = hit else { continue };

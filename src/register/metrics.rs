@@ -10,7 +10,6 @@ use crate::mesh::geometry::{NormalWeighting, face_normals, vertex_normals};
 use crate::spatial::SurfaceIndex;
 use crate::spatial::correspondence::{self, Correspondence, DistanceLimit, Status, Target};
 use nalgebra::{Point3, Vector3};
-use rayon::prelude::*;
 
 /// The measured result.
 pub struct Measured {
@@ -54,13 +53,8 @@ pub fn measure(input: &MeasureInput, result: &TriMesh) -> Measured {
     let corresponded: Vec<bool> = corr.iter().map(|c| c.status == Status::Accepted).collect();
     // Unbounded, each seeded with its correspondence's triangle: the same
     // answers at a fraction of a full search's cost.
-    let closest: Vec<_> = crate::parallel::install(|| {
-        v.par_iter()
-            .zip(&corr)
-            .with_min_len(256)
-            .map(|(q, c)| input.scan.closest_point_hinted(q, f64::INFINITY, c.triangle))
-            .collect()
-    });
+    let hints: Vec<u32> = corr.iter().map(|c| c.triangle).collect();
+    let closest = input.scan.closest_points_hinted(v, f64::INFINITY, &hints);
     let distances: Vec<f64> = closest
         .iter()
         .map(|h| h.map_or(f64::INFINITY, |h| h.distance))

@@ -185,6 +185,27 @@ impl SurfaceIndex {
         })
     }
 
+    /// [`closest_point_hinted`](Self::closest_point_hinted) for many
+    /// queries, in parallel on the library's thread pool: query `i` seeded
+    /// with triangle `hints[i]` (`u32::MAX`: no hint); result `i` belongs to
+    /// query `i`.
+    pub fn closest_points_hinted(
+        &self,
+        queries: &[Point3<f64>],
+        max_distance: f64,
+        hints: &[u32],
+    ) -> Vec<Option<SurfaceHit>> {
+        assert_eq!(queries.len(), hints.len(), "one hint per query");
+        crate::parallel::install(|| {
+            queries
+                .par_iter()
+                .zip(hints)
+                .with_min_len(256)
+                .map(|(q, &hint)| self.closest_point_hinted(q, max_distance, hint))
+                .collect()
+        })
+    }
+
     /// Whether a hit lies on the mesh boundary (a boundary edge or vertex).
     pub fn is_on_boundary(&self, hit: &SurfaceHit) -> bool {
         match hit.feature {
@@ -283,6 +304,23 @@ mod tests {
                 p[0].coords * hit.barycentric[0] + p[1].coords * hit.barycentric[1] + p[2].coords * hit.barycentric[2];
             assert!((r - hit.point.coords).norm() < 1e-9, "{hit:?}");
             assert!((hit.barycentric.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+        // Hinted in a batch (good, bad and missing hints): the same distances.
+        let queries: Vec<Point3<f64>> = (0..300)
+            .map(|_| Point3::new(rnd() * 8.0 - 1.0, rnd() * 8.0 - 1.0, rnd() * 4.0 - 2.0))
+            .collect();
+        let hints: Vec<u32> = (0..queries.len() as u32)
+            .map(|i| {
+                if i % 7 == 0 {
+                    u32::MAX
+                } else {
+                    (i * 13) % m.triangle_count() as u32
+                }
+            })
+            .collect();
+        let hinted = index.closest_points_hinted(&queries, f64::INFINITY, &hints);
+        for (q, hit) in queries.iter().zip(&hinted) {
+            assert!((hit.unwrap().distance - brute_distance(&m, q)).abs() < 1e-9, "{q}");
         }
     }
 
